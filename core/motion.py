@@ -90,3 +90,26 @@ def load_motion(path) -> Motion:
         from .template import load_template
         rest = load_template().rest_joints
     return Motion(axis_angle_to_matrix(poses[:, :NUM_JOINTS]), trans, fps, rest, frame, meta)
+
+
+def in_world(motion: Motion, ext) -> Motion:
+    """A camera-frame Motion in the world of extrinsics `ext` (world -> camera)."""
+    if motion.frame != "camera":
+        raise ValueError("in_world takes a camera-frame motion")
+    rots = motion.local_rots.copy()
+    rots[:, 0] = ext.R.T @ rots[:, 0]
+    trans = ext.to_world(motion.trans + motion.rest_joints[0]) - motion.rest_joints[0]
+    return Motion(rots, trans, motion.fps, motion.rest_joints, "world", dict(motion.meta))
+
+
+def standing_camera(motion: Motion):
+    """Extrinsics that put a camera-frame Motion on a floor: a level camera at the
+    world's vertical axis, lifted so the lowest foot point of the take is at y = 0.
+
+    One camera cannot see the floor's tilt, so the camera is taken as level."""
+    from .camera import Extrinsics
+    R = np.diag([1.0, -1.0, -1.0])                    # OpenCV camera axes -> Y-up world, looking down -Z
+    feet = [JOINT_NAMES.index(n) for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
+    lowest = float(np.min((motion.joints[:, feet] @ R)[..., 1]))   # world y with the camera at the origin
+    centre = np.array([0.0, -lowest, 0.0])
+    return Extrinsics(R, -R @ centre)
