@@ -21,7 +21,7 @@ sys.path.insert(0, str(REPO))
 
 
 def render_clip(path: Path, frames: int) -> None:
-    from training.blender_session import addon_module, enable_extension
+    from hybridcap_addon.headless import addon_module, enable_extension
     enable_extension()
     import bpy
 

@@ -38,6 +38,8 @@ class CaptureResult:
     residual_deg: dict                  # calibration residuals
     seconds: dict                       # time per stage
     notes: list[str] = field(default_factory=list)
+    keypoints: Keypoints | None = None  # the 2D input, one entry per frame
+    intrinsics: object = None           # core.camera.Intrinsics of the video
 
     @property
     def fps_achieved(self) -> float:
@@ -149,4 +151,4 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)
                   if not imu.observed[:, n].all()}
     return CaptureResult(motion, net_motion, n_frames, np.flatnonzero(~kp.detected).tolist(), unobserved,
-                         calib.residual_deg, seconds, notes)
+                         calib.residual_deg, seconds, notes, kp, intr)

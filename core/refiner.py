@@ -23,6 +23,7 @@ problem stays one frame big and the cost linear in the sequence length.
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,6 +138,16 @@ class Pose:
         return jac
 
 
+def one_blas_thread():
+    """A context with BLAS held to one thread. Each problem is one frame small, so BLAS
+    threads only fight each other: on 2 cores the refiner ran 3.5x slower with two."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                     # no threadpoolctl: run as the environment says
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
 class Refiner:
     def __init__(self, rest_joints: np.ndarray, markers: MarkerSet, observed: ImuSites, all_sites: ImuSites,
                  config: RefinerConfig = RefinerConfig()):
@@ -222,6 +233,10 @@ class Refiner:
     def run_streaming(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations]):
         """(F, 24, 3, 3) network rotations, (F, 3) network pelvis positions -> refined
         local rotations (F, 24, 3, 3) and pelvis positions (F, 3)."""
+        with one_blas_thread():
+            return self._run_streaming(init_local, init_root, observations)
+
+    def _run_streaming(self, init_local, init_root, observations):
         F = len(observations)
         local = np.empty((F, NUM_JOINTS, 3, 3))
         root = np.empty((F, 3))
@@ -243,6 +258,10 @@ class Refiner:
         both neighbours held at the current estimate (centred differences for the
         accelerations at t-1, t and t+1). Each problem stays one frame big, so the cost
         is linear in the sequence length."""
+        with one_blas_thread():
+            return self._run_offline(init_local, init_root, observations)
+
+    def _run_offline(self, init_local, init_root, observations):
         F = len(observations)
         # Start from the streaming solution; then sweep with both neighbours known.
         s_local, s_root = self.run_streaming(init_local, init_root, observations)

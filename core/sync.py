@@ -72,17 +72,22 @@ def _corr(a: np.ndarray, b: np.ndarray, min_overlap: int) -> float:
 
 
 def estimate_offset(kp: Keypoints, streams: list[SensorStream], up=(0.0, 0.0, 1.0), window_s: float = 10.0,
-                    max_offset_s: float = 5.0, oversample: int = 4, event_s: float = 3.0) -> SyncEstimate:
+                    max_offset_s: float = 5.0, oversample: int = 4, event_s: float = 3.0,
+                    burst_within_s: float = 3.0) -> SyncEstimate:
     """Search offsets in [-max_offset_s, max_offset_s] at 1/(fps * oversample) steps, comparing
-    `event_s` seconds around the strongest burst in the first `window_s` seconds of video."""
+    `event_s` seconds around the first strong burst of the video (the jump, which the
+    calibration routine puts in its first `burst_within_s` seconds)."""
     video = keypoint_vertical_acceleration(kp)
     search = video[: int(round(window_s * kp.fps))]
     if np.isfinite(search).sum() < 10:
         raise HybridCapError("too few frames with the torso in view to estimate the IMU offset")
     # Compare around the first strong burst (the jump or clap at the start): elsewhere the
     # limbs' sensors move without the torso (arms rising to the T-pose, dancing) and blur the peak.
+    # "Strong" is relative to the opening seconds only: a dance later on can swing far
+    # harder than the sync jump (and keypoint glitches add spikes of their own).
     energy = np.convolve(np.nan_to_num(search) ** 2, np.ones(int(kp.fps // 3) | 1), mode="same")
-    strong = energy > 0.3 * energy.max()
+    opening = energy[: max(3, int(round(burst_within_s * kp.fps)))]
+    strong = energy > 0.3 * opening.max()
     first = int(np.argmax(strong))
     end = first + (int(np.argmin(strong[first:])) if not strong[first:].all() else len(strong) - first)
     centre = first + int(np.argmax(energy[first:end]))

@@ -7,29 +7,16 @@ Poses come from core (local rotations + root translation, Y-up world).
 """
 import bpy
 import numpy as np
-from mathutils import Matrix
 
-from ..core.camera import blender_from_intrinsics, blender_matrix_world
-from . import template_rig
+from . import scene_setup, template_rig
 
 
 def build_scene(context, template, intr, ext, name="HybridCap Render"):
     """Template rig, dressed mesh and camera in the current scene; returns (rig, body, camera)."""
     scene = context.scene
-    rig = template_rig.create_armature(context, template, name=f"{name} Rig")
-    body = template_rig.create_skinned_mesh(context, template, rig, name=f"{name} Body")
-    template_rig.add_clothing_colours(body, template)
-    b = blender_from_intrinsics(intr)
-    cam_data = bpy.data.cameras.new(f"{name} Camera")
-    cam_data.lens, cam_data.sensor_width, cam_data.sensor_height = b.lens, b.sensor_width, b.sensor_height
-    cam_data.sensor_fit, cam_data.shift_x, cam_data.shift_y = b.sensor_fit, b.shift_x, b.shift_y
-    cam = bpy.data.objects.new(f"{name} Camera", cam_data)
-    context.collection.objects.link(cam)
-    cam.matrix_world = Matrix(blender_matrix_world(ext, world_is_core=True).tolist())
-    scene.camera = cam
+    rig, body = template_rig.add_template_body(context, template, name=f"{name} Rig")
+    cam = scene_setup.add_camera(context, intr, ext, name=f"{name} Camera")
     r = scene.render
-    r.resolution_x, r.resolution_y, r.resolution_percentage = b.resolution_x, b.resolution_y, 100
-    r.pixel_aspect_x, r.pixel_aspect_y = b.pixel_aspect_x, b.pixel_aspect_y
     r.engine = "BLENDER_WORKBENCH"
     shading = scene.display.shading
     shading.light, shading.color_type = "STUDIO", "VERTEX"

@@ -90,3 +90,11 @@ def add_clothing_colours(mesh_obj, template, name="clothing"):
     attr.data.foreach_set("color", colours.ravel())
     mesh_obj.data.color_attributes.active_color = attr
     return attr
+
+
+def add_template_body(context, template, name="HybridCap Rig"):
+    """The dressed template: armature, skinned mesh and clothing colours; returns (rig, body)."""
+    rig = create_armature(context, template, name=name)
+    body = create_skinned_mesh(context, template, rig, name=f"{name} Body")
+    add_clothing_colours(body, template)
+    return rig, body

@@ -29,7 +29,7 @@ MIN_MISS_FRACTION = 0.01
 def measure(clips, views: int, frames: int, seed: int = 0, progress=None) -> dict:
     from core.detector import PoseDetector
     from core.template import load_template
-    from .blender_session import addon_module, enable_extension
+    from hybridcap_addon.headless import addon_module, enable_extension
     enable_extension()
     import bpy
     render = addon_module("render")

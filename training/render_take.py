@@ -89,7 +89,7 @@ def with_prelude(clip: Motion) -> tuple[Motion, dict]:
 
 def render_take(clip: Motion, out: Path, seconds: float = 8.0, fps: float = 30.0, size=(640, 480),
                 imu_offset: float = 0.25, seed: int = 0, progress=None) -> dict:
-    from .blender_session import addon_module, enable_extension
+    from hybridcap_addon.headless import addon_module, enable_extension
     enable_extension()
     import bpy
     render = addon_module("render")

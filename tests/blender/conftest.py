@@ -14,7 +14,7 @@ os.environ["BLENDER_USER_RESOURCES"] = str(USER_DIR)
 
 import bpy  # noqa: E402
 
-from training import blender_session  # noqa: E402
+from hybridcap_addon import headless as blender_session  # noqa: E402
 
 REPO = blender_session.REPO
 ADDON_MODULE = blender_session.ADDON_MODULE

@@ -1,8 +1,10 @@
 """Start pip's bpy with the working tree enabled as the HybridCap extension.
 
-For scripts that render with Blender (synthetic takes, noise calibration,
-benchmarks). BLENDER_USER_RESOURCES is pointed at a throw-away folder first so
-a user's own Blender configuration is never touched.
+For tools that run Blender as a Python module: `hybridcap bake` (this
+module's main), synthetic takes, noise calibration, benchmarks, tests.
+Imported as a top-level package (not through Blender's extension loader), so
+it uses absolute imports. BLENDER_USER_RESOURCES is pointed at a throw-away
+folder first so a user's own Blender configuration is never touched.
 """
 from __future__ import annotations
 
@@ -41,3 +43,15 @@ def enable_extension(user_dir: str | None = None):
 def addon_module(name: str):
     """A submodule of the enabled extension's hybridcap_addon (e.g. 'render')."""
     return importlib.import_module(f"{ADDON_MODULE}.hybridcap_addon.{name}")
+
+
+def main(argv=None) -> int:
+    """`python -m hybridcap_addon.headless ARGS`: the batch command on pip's bpy module."""
+    import sys
+    enable_extension()
+    batch = addon_module("batch")
+    return batch.main(sys.argv[1:] if argv is None else argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Batch capture: a take folder -> a .blend with the rig, the baked action and
+the preview (and optionally an overlay video). One `main(argv) -> int` serves
+
+    blender -c hybridcap capture TAKE --out shot.blend          (register_cli_command)
+    blender -b --python-exit-code 1 --python-expr "import bl_ext.user_default.hybridcap.hybridcap_addon.batch as b, sys; sys.exit(b.main(sys.argv[sys.argv.index('--') + 1:]))" -- capture TAKE --out shot.blend
+    hybridcap bake capture TAKE --out shot.blend               (pip's bpy module)
+
+Exit status 0 on success, 1 when the take cannot be captured (the reason is
+printed and no .blend is written), 2 on bad arguments.
+"""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import bpy
+
+from ..core.errors import HybridCapError
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="hybridcap", description="HybridCap batch capture (Blender)")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("capture", help="capture a take folder and save a .blend with the baked action")
+    p.add_argument("take", help="take folder (with take.json)")
+    p.add_argument("--out", required=True, help=".blend to write")
+    p.add_argument("--template", help="a scanned body mesh (.obj, .ply, .stl, .glb, .fbx) to rig; "
+                                      "default: the shipped template body")
+    p.add_argument("--overlay", help="also render the overlay: an .mp4 file or a folder for PNG frames")
+    p.add_argument("--mode", choices=("offline", "streaming"), default="offline")
+    p.add_argument("--name", help="action name (default: the take folder's name)")
+    p.add_argument("--frame-start", type=int, default=1)
+    p.add_argument("--motion", help="also write the captured Motion (.npz)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    return ap
+
+
+class _Progress:
+    def __init__(self):
+        self._last = -1.0
+
+    def __call__(self, done, total):
+        now = time.perf_counter()
+        if done == total or now - self._last > 2.0:
+            print(f"  detect {done}/{total} frames", flush=True)
+            self._last = now
+
+
+def capture_to_blend(args) -> dict:
+    from ..core.capture import capture
+    from ..core.take import load_take
+    from . import shot
+
+    out = Path(args.out)
+    if out.suffix != ".blend":
+        raise HybridCapError(f"--out must be a .blend file: {out}")
+    if out.exists() and not args.force:
+        raise HybridCapError(f"{out} exists; pass --force to overwrite it")
+    take = load_take(args.take)
+    t0 = time.perf_counter()
+    result = capture(take, args.mode, progress=_Progress())
+    for note in result.notes:
+        print(f"  {note}")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    context = bpy.context
+    rig = None
+    if args.template:
+        from . import rig_scan
+        rig = rig_scan.rig_scanned_file(context, args.template).rig
+    name = args.name or take.root.resolve().name
+    s = shot.build_shot(context, result, name, take.video, rig, args.frame_start)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if args.motion:
+        Path(args.motion).parent.mkdir(parents=True, exist_ok=True)
+        result.motion.save(args.motion)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out.resolve()), check_existing=False)
+    print(f"wrote {out}: action {s.bake.action.name!r} on {s.rig.name!r}, frames "
+          f"{s.bake.frame_start:g}-{s.bake.frame_end:g}, {result.frames} frames captured at "
+          f"{result.fps_achieved:.0f} frames/s (network + refiner), {time.perf_counter() - t0:.1f} s in all")
+    if result.no_person:
+        print(f"  no person in {len(result.no_person)} frames (first {result.no_person[:10]})")
+    if args.overlay:
+        from . import overlay_render
+        if s.clip is None:
+            raise HybridCapError("the take has no video to put behind the overlay")
+        overlay_render.render_overlay(context.scene, s.clip, args.overlay)
+        print(f"wrote overlay {args.overlay}")
+    return {"shot": s, "result": result}
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:                  # argparse exits; a CLI command must return
+        return int(exc.code or 0)
+    try:
+        capture_to_blend(args)
+    except (HybridCapError, OSError) as exc:
+        print(f"hybridcap: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
