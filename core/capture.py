@@ -67,12 +67,17 @@ def network_accelerations(G: np.ndarray, J: np.ndarray, sites, fps: float) -> np
 
 
 def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: bool = True,
-            config: RefinerConfig | None = None, progress=None) -> CaptureResult:
+            config: RefinerConfig | None = None, progress=None, body=None) -> CaptureResult:
+    """progress(done, total) is called through detection, then through refinement; it may
+    raise core.errors.Cancelled to stop. body: the performer's Template (e.g. core.rig_fit of a scan); default the shipped one.
+    Its rest joints, key bone lengths, markers and IMU sites drive the network and refiner."""
     if mode not in ("offline", "streaming"):
         raise ValueError("mode must be 'offline' or 'streaming'")
     seconds = {}
     t0 = time.perf_counter()
     kp, source = take_keypoints(take, progress)
+    if progress is not None:
+        progress(len(kp), len(kp))          # detection done (or read from a file)
     notes = [source]
     if kp.marker_set != "blazepose33":
         raise InputError(f"the network takes BlazePose-33 keypoints; this take has {kp.marker_set}",
@@ -92,7 +97,7 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
         tc = calibrate_take(take)
         calib = tc.calibration
         notes += tc.notes
-    template = load_template()
+    template = body if body is not None else load_template()
     rec = take.load_imu()
     site_to_sensor = resolve_mapping(rec, take.sensor_map, take.sites)
     # Frames the log does not cover, or dropouts, are marked unobserved rather than fatal.
@@ -145,7 +150,7 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
                                                   imu.observed[t], site_acc, trust))
         refiner = Refiner(rest, ms, observed_sites, all_sites, cfg)
         run = refiner.run_offline if mode == "offline" else refiner.run_streaming
-        local, root = run(local, root, observations)
+        local, root = run(local, root, observations, progress)
         seconds["refiner"] = time.perf_counter() - t2
     motion = Motion(local, root - rest[0], kp.fps, rest, "camera", {"stage": "refined" if refine else "network"})
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -28,22 +29,66 @@ def _cmd_info(args) -> int:
     return 0
 
 
+DEMO_TAKE = Path(__file__).resolve().parents[1] / "samples" / "demo_take"
+
+
+def _headless(argv: list[str]) -> int:
+    """Run the Blender batch command (hybridcap_addon.batch) on pip's bpy module, in a
+    child process: core itself never imports bpy."""
+    import subprocess
+    return subprocess.call([sys.executable, "-m", "hybridcap_addon.headless", *argv])
+
+
+def _cmd_bake(args) -> int:
+    return _headless(args.args)
+
+
 def _cmd_demo(args) -> int:
-    print("hybridcap demo: not yet available. The capture pipeline and the shipped demo take "
-          "have not landed; see the open issues.", file=sys.stderr)
-    return 2
+    import shutil
+    import time
+
+    from .metrics import summary
+    from .motion import load_motion
+    if not (DEMO_TAKE / "take.json").exists():
+        raise HybridCapError(f"the demo take is missing: {DEMO_TAKE}")
+    out = Path(args.out)
+    take = out / "take"
+    if take.exists():
+        shutil.rmtree(take)
+    shutil.copytree(DEMO_TAKE, take)            # detection cache and calibration land in the copy
+    blend, overlay, motion = out / "demo.blend", out / "overlay.mp4", out / "motion.npz"
+    print(f"hybridcap demo: capturing {DEMO_TAKE.name} ({DEMO_TAKE})")
+    start = time.perf_counter()
+    rc = _headless(["capture", str(take), "--out", str(blend), "--force", "--motion", str(motion),
+                    "--overlay", str(overlay), "--overlay-percent", str(args.overlay_percent)])
+    if rc != 0:
+        return rc
+    gt = load_motion(take / "gt.npz")
+    pred = load_motion(motion)
+    first = int(gt.meta.get("first_clip_frame", 0))
+    n = min(len(gt), len(pred))
+    m = summary(pred.joints[first:n], gt.joints[first:n], gt.fps)
+    print(f"accuracy against the ground truth (frames {first}-{n - 1}, the dance after the calibration "
+          f"routine): MPJPE {m['mpjpe_mm']:.1f} mm, PA-MPJPE {m['pa_mpjpe_mm']:.1f} mm, "
+          f"PCK@0.2 {m['pck_0.2']:.1f} %, accel error {m['accel_err']:.2f} m/s^2")
+    print(f"wrote {blend} (rig, baked action, camera with the video, preview) and {overlay} "
+          f"in {time.perf_counter() - start:.0f} s")
+    return 0
 
 
 class _Bar:
-    """tqdm progress bar as a core progress callback (done, total)."""
+    """tqdm progress bar as a core progress callback (done, total); a new bar, named by
+    the next of `stages`, whenever the total changes (detection, then refinement)."""
 
-    def __init__(self, desc: str):
+    def __init__(self, *stages: str):
         from tqdm import tqdm
-        self._tqdm, self._bar, self._desc = tqdm, None, desc
+        self._tqdm, self._bar, self._stages = tqdm, None, list(stages)
 
     def __call__(self, done: int, total: int) -> None:
-        if self._bar is None:
-            self._bar = self._tqdm(total=total, desc=self._desc, unit="frame")
+        if self._bar is None or self._bar.total != total:
+            self.close()
+            desc = self._stages.pop(0) if len(self._stages) > 1 else self._stages[0]
+            self._bar = self._tqdm(total=total, desc=desc, unit="frame")
         self._bar.update(done - self._bar.n)
 
     def close(self):
@@ -101,7 +146,7 @@ def _cmd_capture(args) -> int:
     from .capture import capture
     from .take import load_take
     take = load_take(args.take)
-    bar = _Bar("detect")
+    bar = _Bar("detect", "refine")
     try:
         result = capture(take, args.mode, refine=not args.no_refine, progress=bar)
     finally:
@@ -140,7 +185,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"hybridcap {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("info", help="describe the shipped template body and marker sets").set_defaults(fn=_cmd_info)
-    sub.add_parser("demo", help="run the main job on the shipped sample take").set_defaults(fn=_cmd_demo)
+    p = sub.add_parser("demo", help="run the main job on the shipped sample take")
+    p.add_argument("--out", default="demo_output", help="folder for the .blend, overlay and motion")
+    p.add_argument("--overlay-percent", type=int, default=50, help="overlay size, percent of the video's")
+    p.set_defaults(fn=_cmd_demo)
+    p = sub.add_parser("bake", help="the Blender batch command on pip's bpy module "
+                                    "(hybridcap bake capture TAKE --out shot.blend; --help for more)",
+                       add_help=False)
+    p.add_argument("args", nargs=argparse.REMAINDER)
+    p.set_defaults(fn=_cmd_bake)
     p = sub.add_parser("detect", help="2D keypoints of a video with MediaPipe (cached)")
     p.add_argument("video")
     p.add_argument("-o", "--output", required=True, help="keypoints file to write (.npz)")

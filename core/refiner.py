@@ -230,13 +230,14 @@ class Refiner:
                             max_nfev=c.iterations + 1, x_scale="jac")
         return sol.x
 
-    def run_streaming(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations]):
+    def run_streaming(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations],
+                      progress=None):
         """(F, 24, 3, 3) network rotations, (F, 3) network pelvis positions -> refined
         local rotations (F, 24, 3, 3) and pelvis positions (F, 3)."""
         with one_blas_thread():
-            return self._run_streaming(init_local, init_root, observations)
+            return self._run_streaming(init_local, init_root, observations, progress)
 
-    def _run_streaming(self, init_local, init_root, observations):
+    def _run_streaming(self, init_local, init_root, observations, progress=None, total=None):
         F = len(observations)
         local = np.empty((F, NUM_JOINTS, 3, 3))
         root = np.empty((F, 3))
@@ -249,31 +250,37 @@ class Refiner:
             local[t] = self.local_rotations(p, init_local[t, 0])
             root[t] = pose.J[0]
             sites.append(self._site_positions(pose))
+            if progress is not None:
+                progress(t + 1, total or F)
         return local, root
 
     # --- offline -----------------------------------------------------------------------
 
-    def run_offline(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations]):
+    def run_offline(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations],
+                    progress=None):
         """A streaming pass, then sweeps over the sequence: every frame solved again with
         both neighbours held at the current estimate (centred differences for the
         accelerations at t-1, t and t+1). Each problem stays one frame big, so the cost
         is linear in the sequence length."""
         with one_blas_thread():
-            return self._run_offline(init_local, init_root, observations)
+            return self._run_offline(init_local, init_root, observations, progress)
 
-    def _run_offline(self, init_local, init_root, observations):
+    def _run_offline(self, init_local, init_root, observations, progress=None):
         F = len(observations)
+        total = F * (1 + self.cfg.sweeps)
         # Start from the streaming solution; then sweep with both neighbours known.
-        s_local, s_root = self.run_streaming(init_local, init_root, observations)
+        s_local, s_root = self._run_streaming(init_local, init_root, observations, progress, total)
         roots = [init_local[t, 0] for t in range(F)]
         params = [self.initial_params(s_local[t], s_root[t]) for t in range(F)]
         for t in range(F):                      # root turn relative to the network's, as in streaming
             params[t][-6:-3] = matrix_to_euler(roots[t].T @ s_local[t, 0], ROOT_ORDER)
         sites = [self._site_positions(Pose(params[t], self.rest, roots[t])) for t in range(F)]
-        for _ in range(self.cfg.sweeps):
+        for sweep in range(self.cfg.sweeps):
             for t in range(F):
                 params[t] = self._solve_centred(t, params, roots, sites, observations)
                 sites[t] = self._site_positions(Pose(params[t], self.rest, roots[t]))
+                if progress is not None:
+                    progress(F * (1 + sweep) + t + 1, total)
         local = np.stack([self.local_rotations(params[t], roots[t]) for t in range(F)])
         root = np.stack([Pose(params[t], self.rest, roots[t]).J[0] for t in range(F)])
         return local, root

@@ -28,6 +28,7 @@ def build_parser():
     p.add_argument("--template", help="a scanned body mesh (.obj, .ply, .stl, .glb, .fbx) to rig; "
                                       "default: the shipped template body")
     p.add_argument("--overlay", help="also render the overlay: an .mp4 file or a folder for PNG frames")
+    p.add_argument("--overlay-percent", type=int, default=100, help="overlay size, percent of the video's")
     p.add_argument("--mode", choices=("offline", "streaming"), default="offline")
     p.add_argument("--name", help="action name (default: the take folder's name)")
     p.add_argument("--frame-start", type=int, default=1)
@@ -37,13 +38,18 @@ def build_parser():
 
 
 class _Progress:
+    """Progress lines every 2 s (a log, not a terminal bar: batch output is often piped)."""
+
     def __init__(self):
-        self._last = -1.0
+        self._last, self._total, self._stages = -1.0, None, ["detect", "refine"]
 
     def __call__(self, done, total):
+        if total != self._total:
+            self._total = total
+            self._stage = self._stages.pop(0) if len(self._stages) > 1 else self._stages[0]
         now = time.perf_counter()
         if done == total or now - self._last > 2.0:
-            print(f"  detect {done}/{total} frames", flush=True)
+            print(f"  {self._stage} {done}/{total}", flush=True)
             self._last = now
 
 
@@ -59,17 +65,18 @@ def capture_to_blend(args) -> dict:
         raise HybridCapError(f"{out} exists; pass --force to overwrite it")
     take = load_take(args.take)
     t0 = time.perf_counter()
-    result = capture(take, args.mode, progress=_Progress())
-    for note in result.notes:
-        print(f"  {note}")
     bpy.ops.wm.read_homefile(use_empty=True)
     context = bpy.context
-    rig = None
+    rig = body = None
     if args.template:
         from . import rig_scan
-        rig = rig_scan.rig_scanned_file(context, args.template).rig
+        scanned = rig_scan.rig_scanned_file(context, args.template)
+        rig, body = scanned.rig, scanned.body
+    result = capture(take, args.mode, progress=_Progress(), body=body)
+    for note in result.notes:
+        print(f"  {note}")
     name = args.name or take.root.resolve().name
-    s = shot.build_shot(context, result, name, take.video, rig, args.frame_start)
+    s = shot.build_shot(context, result, name, take.video, rig, args.frame_start, body=body)
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.motion:
         Path(args.motion).parent.mkdir(parents=True, exist_ok=True)
@@ -84,6 +91,7 @@ def capture_to_blend(args) -> dict:
         from . import overlay_render
         if s.clip is None:
             raise HybridCapError("the take has no video to put behind the overlay")
+        context.scene.render.resolution_percentage = max(1, min(100, args.overlay_percent))
         overlay_render.render_overlay(context.scene, s.clip, args.overlay)
         print(f"wrote overlay {args.overlay}")
     return {"shot": s, "result": result}

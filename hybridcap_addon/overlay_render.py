@@ -33,6 +33,9 @@ def setup_compositor(scene, clip):
     links.new(layers.outputs["Image"], over.inputs["Foreground"])
     links.new(over.outputs["Image"], out.inputs[0])
     scene.compositing_node_group = tree
+    # "Standard": the video comes out as it went in (AgX, 5.0's default, would regrade it).
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
     scene.render.film_transparent = True
     scene.render.use_compositing = True
     return tree

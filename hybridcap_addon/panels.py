@@ -1,4 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
+"""The HybridCap tab of the 3D viewport sidebar: one panel per step, in order."""
 import bpy
 import numpy as np
 
@@ -7,16 +8,22 @@ from ..core.skeleton import JOINT_NAMES, KEY_BONE_NAMES, key_bone_lengths
 from .template_rig import RIG_TAG
 
 
-class HYBRIDCAP_PT_template(bpy.types.Panel):
-    bl_label = "Template"
-    bl_idname = "HYBRIDCAP_PT_template"
+class _Panel:
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "HybridCap"
 
+
+class HYBRIDCAP_PT_template(_Panel, bpy.types.Panel):
+    bl_label = "1. Template"
+    bl_idname = "HYBRIDCAP_PT_template"
+
     def draw(self, context):
-        layout = self.layout
-        layout.operator("hybridcap.add_template", icon="ARMATURE_DATA")
+        layout, s = self.layout, context.scene.hybridcap
+        row = layout.row(align=True)
+        row.operator("hybridcap.add_template", icon="ARMATURE_DATA")
+        layout.prop(s, "weights")
+        layout.operator("hybridcap.rig_template", icon="MOD_ARMATURE")
         obj = context.active_object
         if obj is None or obj.type != "ARMATURE" or not obj.get(RIG_TAG):
             return
@@ -27,4 +34,80 @@ class HYBRIDCAP_PT_template(bpy.types.Panel):
             col.label(text=f"{name.replace('_', ' ')}: {value:.3f}")
 
 
-CLASSES = (HYBRIDCAP_PT_template,)
+class HYBRIDCAP_PT_take(_Panel, bpy.types.Panel):
+    bl_label = "2. Take"
+    bl_idname = "HYBRIDCAP_PT_take"
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.hybridcap
+        layout.prop(s, "take_dir")
+        layout.operator("hybridcap.import_take", icon="FILE_MOVIE")
+        layout.operator("hybridcap.detect_keypoints", icon="POSE_HLT")
+        row = layout.row(align=True)
+        row.prop(s, "openpose_dir", text="")
+        row.operator("hybridcap.import_openpose", text="OpenPose")
+        row = layout.row(align=True)
+        row.prop(s, "offset_auto")
+        sub = row.row()
+        sub.enabled = not s.offset_auto
+        sub.prop(s, "offset_s")
+
+
+class HYBRIDCAP_PT_calibrate(_Panel, bpy.types.Panel):
+    bl_label = "3. Calibrate"
+    bl_idname = "HYBRIDCAP_PT_calibrate"
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.hybridcap
+        for pose, prop in (("A", "apose_frame"), ("T", "tpose_frame")):
+            row = layout.row(align=True)
+            row.prop(s, prop)
+            row.operator("hybridcap.set_pose_frame", text="", icon="TIME").pose = pose
+        layout.operator("hybridcap.calibrate", icon="ORIENTATION_GIMBAL")
+        if s.residuals:
+            col = layout.column(align=True)
+            for item in s.residuals.split("; "):
+                col.label(text=item)
+
+
+class HYBRIDCAP_PT_capture(_Panel, bpy.types.Panel):
+    bl_label = "4. Capture"
+    bl_idname = "HYBRIDCAP_PT_capture"
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.hybridcap
+        layout.prop(s, "mode", expand=True)
+        layout.operator("hybridcap.capture", icon="REC")
+        layout.prop(s, "motion_path")
+
+
+class HYBRIDCAP_PT_bake(_Panel, bpy.types.Panel):
+    bl_label = "5. Bake"
+    bl_idname = "HYBRIDCAP_PT_bake"
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.hybridcap
+        layout.prop(s, "action_name")
+        layout.prop(s, "frame_start")
+        layout.prop(s, "bone_map")
+        if s.bone_map == "CUSTOM":
+            layout.prop(s, "bone_map_file")
+        layout.operator("hybridcap.bake", icon="ACTION")
+        row = layout.row(align=True)
+        row.operator("export_anim.bvh", text="BVH")
+        row.operator("export_scene.fbx", text="FBX")
+
+
+class HYBRIDCAP_PT_preview(_Panel, bpy.types.Panel):
+    bl_label = "6. Preview"
+    bl_idname = "HYBRIDCAP_PT_preview"
+
+    def draw(self, context):
+        layout, s = self.layout, context.scene.hybridcap
+        layout.operator("hybridcap.preview", icon="OUTLINER_OB_GREASEPENCIL")
+        layout.prop(s, "overlay_path")
+        layout.operator("hybridcap.render_overlay", icon="RENDER_ANIMATION")
+
+
+CLASSES = (HYBRIDCAP_PT_template, HYBRIDCAP_PT_take, HYBRIDCAP_PT_calibrate, HYBRIDCAP_PT_capture,
+           HYBRIDCAP_PT_bake, HYBRIDCAP_PT_preview)

@@ -10,7 +10,7 @@ from ..core.frames import points_yup_to_zup
 from ..core.overlay import BONE_SEGMENTS, canonical_on_plane, world_on_plane
 
 KEYPOINT_COLOUR = (0.1, 1.0, 0.2, 1.0)
-SKELETON_COLOUR = (1.0, 0.05, 0.05, 1.0)
+SKELETON_COLOUR = (1.0, 0.0, 0.0, 1.0)
 MIN_CONFIDENCE = 0.5
 
 
@@ -44,7 +44,7 @@ def _set_material(drawing, index):
 
 
 def build_preview(context, ext, canonical, confidence, joints_world, markers_world=None, frame_start=1,
-                  name="HybridCap Preview", dot_radius=0.002, line_radius=0.001):
+                  name="HybridCap Preview", dot_radius=0.003, line_radius=0.001):
     """A Grease Pencil object: detected keypoints (green dots), solved bones (red lines)
     and, if given, the solved model's markers (red dots, the points the keypoints should hit).
 
@@ -76,6 +76,6 @@ def build_preview(context, ext, canonical, confidence, joints_world, markers_wor
             _set_material(d, 1)
         if markers is not None and np.isfinite(markers[f]).all():
             d = marker_layer.frames.new(frame).drawing
-            _set_points(d, [1] * len(markers[f]), markers[f], dot_radius * 0.6)
+            _set_points(d, [1] * len(markers[f]), markers[f], dot_radius * 0.5)
             _set_material(d, 1)
     return obj

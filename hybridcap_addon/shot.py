@@ -1,12 +1,17 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """One captured take -> a shot in the current scene: camera and video, a rig,
-the baked action, and the overlay preview. Shared by the operators and the
-batch command so both build the same thing."""
+the baked action, and the overlay preview. The operators call the pieces one
+at a time; the batch command calls build_shot, so both build the same thing."""
 from dataclasses import dataclass
 
+from mathutils import Matrix
+
+from ..core.camera import blender_matrix_world
 from ..core.motion import in_world, standing_camera
 from ..core.template import load_template
 from . import bake, preview, scene_setup, template_rig
+
+CAMERA_TAG = "hybridcap_camera"          # custom property of cameras made here (others are never moved)
 
 
 @dataclass
@@ -21,21 +26,48 @@ class Shot:
     extrinsics: object
 
 
-def build_shot(context, result, name, video=None, rig=None, frame_start=1, bone_map=None):
-    """Scene, rig (the template body unless `rig` is given), bake and preview for a CaptureResult."""
-    motion_cam = result.motion
+def world_view(motion_cam):
+    """A camera-frame Motion on a floor: (extrinsics world -> camera, world Motion)."""
     ext = standing_camera(motion_cam)
-    world = in_world(motion_cam, ext)
-    cam, clip = scene_setup.setup_take_scene(context, result.intrinsics, ext, len(world), world.fps, video,
-                                             frame_start)
-    body = None
-    if rig is None:
-        rig, body = template_rig.add_template_body(context, load_template(), name=f"{name} Rig")
-    baked = bake.bake_motion(rig, world, name, frame_start=frame_start, bone_map=bone_map)
+    return ext, in_world(motion_cam, ext)
+
+
+def take_camera(scene):
+    """The camera this extension made for the take, if any."""
+    return next((o for o in scene.objects if o.type == "CAMERA" and o.get(CAMERA_TAG)), None)
+
+
+def place_camera(context, intr, ext, n_frames, fps, video=None, frame_start=1):
+    """Move the take's camera to `ext`, or set up the take scene if it has none yet."""
+    cam = take_camera(context.scene)
+    if cam is None:
+        cam, clip = scene_setup.setup_take_scene(context, intr, ext, n_frames, fps, video, frame_start)
+        cam[CAMERA_TAG] = 1
+        return cam, clip
+    cam.matrix_world = Matrix(blender_matrix_world(ext, world_is_core=True).tolist())
+    bg = next(iter(cam.data.background_images), None)
+    return cam, bg.clip if bg is not None else None
+
+
+def add_preview(context, kp, intr, ext, world, frame_start=1, body=None, name="HybridCap Preview"):
+    """The Grease Pencil preview of keypoints `kp` (seen through `intr`) and the solved `world` motion."""
     G, J = world.forward()
-    markers = load_template().marker_set(result.keypoints.marker_set).positions(G, J)
-    kp = result.keypoints
-    ov = preview.build_preview(context, ext, kp.canonical(result.intrinsics)[:len(world)],
-                               kp.confidence[:len(world)], J, markers, frame_start, name=f"{name} Preview")
+    markers = (body or load_template()).marker_set(kp.marker_set).positions(G, J)
+    n = len(world)
+    return preview.build_preview(context, ext, kp.canonical(intr)[:n], kp.confidence[:n], J,
+                                 markers, frame_start, name=name)
+
+
+def build_shot(context, result, name, video=None, rig=None, frame_start=1, bone_map=None, body=None):
+    """Scene, rig (the template body unless `rig` is given), bake and preview for a CaptureResult.
+
+    body: the Template the capture ran with (for the solved markers); default the shipped one."""
+    ext, world = world_view(result.motion)
+    cam, clip = place_camera(context, result.intrinsics, ext, len(world), world.fps, video, frame_start)
+    mesh = None
+    if rig is None:
+        rig, mesh = template_rig.add_template_body(context, load_template(), name=f"{name} Rig")
+    baked = bake.bake_motion(rig, world, name, frame_start=frame_start, bone_map=bone_map)
+    ov = add_preview(context, result.keypoints, result.intrinsics, ext, world, frame_start, body, name=f"{name} Preview")
     context.scene.frame_set(frame_start)
-    return Shot(rig, body, cam, clip, ov, baked, world, ext)
+    return Shot(rig, mesh, cam, clip, ov, baked, world, ext)

@@ -154,7 +154,9 @@ def local_transforms(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
             if name.endswith("rotation"):
                 R[:, j] = R[:, j] @ axis_rotation(axis, np.radians(values[:, c]))
             else:
-                T[:, j, axis] += values[:, c]
+                # A position channel is the whole translation from the parent: it replaces
+                # OFFSET (as Blender's importer reads and its exporter writes them).
+                T[:, j, axis] = values[:, c]
     return R, T
 
 
@@ -216,7 +218,7 @@ def motion_to_bvh(local_rots: np.ndarray, trans: np.ndarray, rest_joints: np.nda
     ZXY rotation channels (R = Rz Rx Ry), root with position channels."""
     order = ("Z", "X", "Y")
     J = len(names)
-    # The root's place is all in its position channels (BVH adds OFFSET to them).
+    # The root's place is all in its position channels (they replace OFFSET, here 0).
     offsets = np.array([rest_joints[j] - rest_joints[p] if p >= 0 else np.zeros(3) for j, p in enumerate(parents)]) * scale
     # R = Rz Rx Ry is Blender's "YXZ" (Y applied first): angles come back as (x, y, z).
     euler = np.degrees(matrix_to_euler(local_rots, "YXZ"))
