@@ -2,7 +2,8 @@
 
 Channel convention (the BVH standard): a joint's local rotation is the
 product of its rotation channels in the order listed, R = R_c1 @ R_c2 @ R_c3,
-and its position is parent + parent_rotation @ (OFFSET + position channels).
+and its position is parent + parent_rotation @ t, with t = OFFSET, or per axis the
+position channel where the joint has one (it replaces OFFSET, as Blender reads and writes).
 """
 from __future__ import annotations
 

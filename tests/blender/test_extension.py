@@ -7,7 +7,11 @@ import pytest
 import bpy
 from conftest import ADDON_MODULE, REPO
 
-OUR_TYPES = ("HYBRIDCAP_OT_add_template", "HYBRIDCAP_PT_template")
+OPERATORS = ("add_template", "rig_template", "import_take", "detect_keypoints", "import_openpose",
+             "set_pose_frame", "calibrate", "capture", "bake", "preview", "render_overlay")
+PANELS = ("template", "take", "calibrate", "capture", "bake", "preview")
+OUR_TYPES = tuple(f"HYBRIDCAP_OT_{o}" for o in OPERATORS) + tuple(f"HYBRIDCAP_PT_{p}" for p in PANELS)
+
 
 
 def _registered():
@@ -19,14 +23,18 @@ def _raise(exc):
 
 
 @pytest.mark.blender
-def test_register_unregister_register(extension):
+def test_register_unregister_register(extension, capfd):
     import addon_utils
-    assert _registered() == list(OUR_TYPES)
+    assert _registered() == list(OUR_TYPES) and hasattr(bpy.types.Scene, "hybridcap")
     addon_utils.disable(ADDON_MODULE, default_set=True, handle_error=_raise)
-    assert _registered() == []
+    assert _registered() == [] and not hasattr(bpy.types.Scene, "hybridcap")
     assert not hasattr(bpy.ops.hybridcap, "add_template") or "add_template" not in dir(bpy.ops.hybridcap)
+    # Enabling again registers the `blender -c hybridcap` command again: Blender warns
+    # "registered duplicate command" if disabling left the first one behind.
+    capfd.readouterr()
     addon_utils.enable(ADDON_MODULE, default_set=True, handle_error=_raise)
     assert _registered() == list(OUR_TYPES)
+    assert "duplicate command" not in capfd.readouterr().err
     bpy.ops.wm.read_homefile(use_empty=True)
     assert bpy.ops.hybridcap.add_template() == {"FINISHED"}
 
@@ -70,3 +78,42 @@ def test_build_zip_leaves_out_development_files(tmp_path):
                      "__pycache__/", ".git/"):
         assert not any(n.startswith(excluded) or f"/{excluded}" in n for n in names), excluded
     assert Path(zips[0]).stat().st_size < 5_000_000
+
+
+INSTALLED_CHECK = r"""
+import sys
+import bpy
+import addon_utils
+from bl_pkg import bl_extension_cli
+rc = bl_extension_cli.cli_extension_handler(["install-file", "-r", "user_default", "-e", sys.argv[1]])
+print("install rc", rc)
+addon_utils.enable("bl_ext.user_default.hybridcap", default_set=True)
+import bl_ext.user_default.hybridcap as ext
+print("from", ext.__file__)
+bpy.ops.wm.read_homefile(use_empty=True)
+print("add_template", bpy.ops.hybridcap.add_template())
+rig = bpy.context.active_object
+print("bones", len(rig.data.bones))
+import importlib
+batch = importlib.import_module("bl_ext.user_default.hybridcap.hybridcap_addon.batch")
+print("batch rc", batch.main(["capture", sys.argv[2], "--out", sys.argv[2] + "/x.blend"]))
+"""
+
+
+@pytest.mark.blender
+def test_built_zip_installs_into_a_clean_user_directory_and_runs(tmp_path):
+    import os
+    import subprocess
+    import sys
+    assert _cli(["build", "--source-dir", str(REPO), "--output-dir", str(tmp_path)]) in (0, None)
+    zip_path = next(tmp_path.glob("hybridcap-*.zip"))
+    user = tmp_path / "clean_user"
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    r = subprocess.run([sys.executable, "-c", INSTALLED_CHECK, str(zip_path), str(tmp_path)], env=env,
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    out = r.stdout
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "install rc 0" in out or "install rc None" in out, out
+    assert str(user / "extensions" / "user_default" / "hybridcap") in out     # not the working tree
+    assert "add_template {'FINISHED'}" in out and "bones 24" in out
+    assert "batch rc 1" in out and "no take.json" in r.stderr
