@@ -126,12 +126,12 @@ def quat_align_signs(q: np.ndarray, axis: int = 0) -> np.ndarray:
 
     Needed before interpolating or baking keys: q and -q are one rotation but
     interpolate through a full turn."""
-    q = np.array(q, dtype=np.float64)
-    q = np.moveaxis(q, axis, 0)
-    for t in range(1, q.shape[0]):
-        flip = np.sum(q[t] * q[t - 1], axis=-1, keepdims=True) < 0
-        q[t] = np.where(flip, -q[t], q[t])
-    return np.moveaxis(q, 0, axis)
+    q = np.moveaxis(np.array(q, dtype=np.float64), axis, 0)
+    # Flipping q_t by c_t = s_1 ... s_t, with s_k the sign of q_k . q_(k-1), makes every
+    # neighbouring dot product |q_k . q_(k-1)|: one cumulative product, no loop.
+    s = np.where(np.sum(q[1:] * q[:-1], axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    c = np.concatenate([np.ones_like(q[:1, ..., :1]), np.cumprod(s, axis=0)])
+    return np.moveaxis(q * c, 0, axis)
 
 
 def quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
