@@ -117,3 +117,33 @@ def test_built_zip_installs_into_a_clean_user_directory_and_runs(tmp_path):
     assert str(user / "extensions" / "user_default" / "hybridcap") in out     # not the working tree
     assert "add_template {'FINISHED'}" in out and "bones 24" in out
     assert "batch rc 1" in out and "no take.json" in r.stderr
+
+
+def _fake_wheel(folder, name):
+    """A tiny stand-in wheel (a zip named by the wheel convention) for testing the packaging."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(folder / name, "w") as z:
+        z.writestr(name.split("-")[0] + "/__init__.py", "")
+
+
+@pytest.mark.blender
+def test_release_build_puts_each_platforms_wheels_in_its_zip_and_checks_them(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("build_extension", REPO / "tools" / "build_extension.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    wheels = tmp_path / "wheels"
+    for plat, tag in (("linux-x64", "manylinux_2_17_x86_64"), ("windows-x64", "win_amd64")):
+        _fake_wheel(wheels / plat, "purepkg-1.0-py3-none-any.whl")
+        _fake_wheel(wheels / plat, f"natpkg-1.0-cp311-cp311-{tag}.whl")
+    zips = tool.build_release(tmp_path / "dist", ["linux-x64", "windows-x64"], wheels)
+    assert [z.name for z in zips] == ["hybridcap-0.1.0-linux_x64.zip", "hybridcap-0.1.0-windows_x64.zip"]
+    linux = [n for n in zipfile.ZipFile(zips[0]).namelist() if n.endswith(".whl")]
+    assert sorted(Path(n).name for n in linux) == ["natpkg-1.0-cp311-cp311-manylinux_2_17_x86_64.whl",
+                                                   "purepkg-1.0-py3-none-any.whl"]
+    # A platform without one of the packages is caught, not shipped broken.
+    (wheels / "windows-x64" / "natpkg-1.0-cp311-cp311-win_amd64.whl").unlink()
+    with pytest.raises(SystemExit, match="windows_x64.zip lacks wheels for natpkg"):
+        tool.build_release(tmp_path / "dist2", ["linux-x64", "windows-x64"], wheels)
+    assert tool.requirements()[1] == ["mediapipe==0.10.21"]
+    assert not any(r.startswith("numpy") for r in tool.requirements()[0])
