@@ -50,11 +50,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--offline-frames", type=int, default=3600)
+    ap.add_argument("--solver", choices=("lm", "scipy"), default="lm")
+    ap.add_argument("--workers", type=int, default=2, help="offline: processes (windows of the sequence)")
     args = ap.parse_args(argv)
     template = load_template()
     net = HybridCapNetwork()
     ms, obs_sites, all_sites = template.marker_set("blazepose33"), template.imu_sites(subset(4)), template.imu_sites(SITE_NAMES)
-    refiner = Refiner(template.rest_joints, ms, obs_sites, all_sites, RefinerConfig(fps=60.0))
+    refiner = Refiner(template.rest_joints, ms, obs_sites, all_sites, RefinerConfig(fps=60.0, solver=args.solver, workers=args.workers))
 
     def run(frames, streaming):
         local, root, G, J = sequence(frames, template)
@@ -81,12 +83,12 @@ def main(argv=None) -> int:
         return t_net, time.perf_counter() - t1
 
     t_net, t_ref = run(args.frames, True)
-    print(f"streaming, {args.frames} frames, 1 thread: network {1000 * t_net / args.frames:.2f} ms/frame, "
+    print(f"solver {args.solver}; streaming, {args.frames} frames, 1 thread: network {1000 * t_net / args.frames:.2f} ms/frame, "
           f"refiner {1000 * t_ref / args.frames:.2f} ms/frame, total {1000 * (t_net + t_ref) / args.frames:.2f} ms/frame "
           f"({args.frames / (t_net + t_ref):.0f} fps)")
     if args.offline_frames:
         t_net, t_ref = run(args.offline_frames, False)
-        print(f"offline, {args.offline_frames} frames: network {t_net:.1f} s, refiner {t_ref:.1f} s, "
+        print(f"offline, {args.offline_frames} frames, {args.workers} worker(s): network {t_net:.1f} s, refiner {t_ref:.1f} s, "
               f"total {t_net + t_ref:.1f} s")
     return 0
 

@@ -67,10 +67,12 @@ def network_accelerations(G: np.ndarray, J: np.ndarray, sites, fps: float) -> np
 
 
 def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: bool = True,
-            config: RefinerConfig | None = None, progress=None, body=None) -> CaptureResult:
+            config: RefinerConfig | None = None, progress=None, body=None, workers: int = 1) -> CaptureResult:
     """progress(done, total) is called through detection, then through refinement; it may
     raise core.errors.Cancelled to stop. body: the performer's Template (e.g. core.rig_fit of a scan); default the shipped one.
-    Its rest joints, key bone lengths, markers and IMU sites drive the network and refiner."""
+    Its rest joints, key bone lengths, markers and IMU sites drive the network and refiner.
+    workers: offline refinement in that many processes (windows of the sequence); keep 1
+    inside Blender, whose process should not be forked."""
     if mode not in ("offline", "streaming"):
         raise ValueError("mode must be 'offline' or 'streaming'")
     seconds = {}
@@ -131,7 +133,7 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
         t2 = time.perf_counter()
         all_sites = template.imu_sites(SITE_NAMES)
         observed_sites = template.imu_sites(take.sites)
-        cfg = config or RefinerConfig(fps=kp.fps)
+        cfg = config or RefinerConfig(fps=kp.fps, workers=workers)
         joints_cam = out["refined"] + root[:, None]
         G = out["global"]
         net_acc = network_accelerations(G, joints_cam, all_sites, kp.fps)

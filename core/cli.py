@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -148,7 +149,7 @@ def _cmd_capture(args) -> int:
     take = load_take(args.take)
     bar = _Bar("detect", "refine")
     try:
-        result = capture(take, args.mode, refine=not args.no_refine, progress=bar)
+        result = capture(take, args.mode, refine=not args.no_refine, progress=bar, workers=args.workers)
     finally:
         bar.close()
     result.motion.save(args.output)
@@ -213,6 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--mode", choices=("offline", "streaming"), default="offline")
     p.add_argument("--no-refine", action="store_true", help="the network alone")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                   help="offline: refine windows of the take in this many processes (default: up to 2)")
     p.set_defaults(fn=_cmd_capture)
     p = sub.add_parser("eval", help="accuracy of a motion against ground truth")
     p.add_argument("motion")

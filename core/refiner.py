@@ -31,9 +31,8 @@ from scipy.optimize import least_squares
 
 from .imu_sites import ImuSites
 from .joint_limits import LIMITS_RAD, clip_to_limits
-from .kinematics import forward_kinematics
 from .markers import MarkerSet
-from .rotations import (axis_rotation, euler_to_matrix, euler_to_matrix_per_joint, matrix_to_euler,
+from .rotations import (axis_rotations, euler_to_matrix, euler_to_matrix_per_joint, matrix_to_euler,
                         matrix_to_euler_per_joint)
 from .skeleton import EULER_ORDER, NUM_JOINTS, PARENTS
 
@@ -55,7 +54,11 @@ class RefinerConfig:
     gamma_observed: float = 1.0   # trust in measured accelerations
     gamma_network: float = 0.1    # trust in the network's accelerations of unobserved sites
     iterations: int = 4           # the paper's 4 LM iterations
+    solver: str = "lm"            # "lm": bounded Levenberg-Marquardt below; "scipy": least_squares (trf)
+    damping: float = 1.0          # lm: initial damping, relative to diag(J^T J) (see bounded_lm)
     sweeps: int = 1               # offline: centred passes after the streaming one
+    workers: int = 1              # offline: processes, each solving one window of the sequence
+    window_overlap: int = 30      # offline with workers: frames shared by neighbouring windows
     fps: float = 60.0
 
 
@@ -83,35 +86,61 @@ def _ancestors() -> np.ndarray:
 
 
 ANCESTORS = _ancestors()
+OWNER = np.concatenate([np.repeat(np.arange(1, NUM_JOINTS), 3), np.zeros(3, int)])   # joint of each angle
+
+
+def _depth_levels() -> list[np.ndarray]:
+    """Joints grouped by depth below the root (children after parents), for batched FK."""
+    depth = np.zeros(NUM_JOINTS, int)
+    for j in range(1, NUM_JOINTS):
+        depth[j] = depth[PARENTS[j]] + 1
+    return [np.flatnonzero(depth == d) for d in range(1, depth.max() + 1)]
+
+
+LEVELS = _depth_levels()
+# Axis index (0 x, 1 y, 2 z) of each joint's first, second and third Euler rotation.
+ORDER_AXES = np.array([[_AXIS[c] for c in (ROOT_ORDER if j == 0 else EULER_ORDER[j])] for j in range(NUM_JOINTS)])
 
 
 class Pose:
-    """Forward kinematics of one parameter vector, with what the Jacobian needs."""
+    """Forward kinematics of one parameter vector, with what the Jacobian needs.
+
+    Batched over joints (one level of the tree at a time): building a Pose is the
+    refiner's inner loop, run once per residual evaluation."""
 
     def __init__(self, params: np.ndarray, rest: np.ndarray, root_init: np.ndarray):
-        angles = params[:3 * (NUM_JOINTS - 1)].reshape(NUM_JOINTS - 1, 3)
-        root_euler, self.trans = params[-6:-3], params[-3:]
-        local = np.empty((NUM_JOINTS, 3, 3))
-        local[0] = root_init @ euler_to_matrix(root_euler, ROOT_ORDER)
-        local[1:] = euler_to_matrix_per_joint(angles, EULER_ORDER[1:])
-        self.G, J = forward_kinematics(local, rest - rest[0])
-        self.J = J + self.trans
-        # World axis of every angle, in parameter order (joint angles x, y, z; then the root's).
+        angles = np.empty((NUM_JOINTS, 3))
+        angles[1:] = params[:3 * (NUM_JOINTS - 1)].reshape(NUM_JOINTS - 1, 3)
+        angles[0] = params[-6:-3]
+        self.trans = params[-3:]
+        n = np.arange(NUM_JOINTS)
+        i1, i2, i3 = ORDER_AXES.T
+        # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
+        R1, R2, R3 = (axis_rotations(i, angles[n, i]) for i in (i1, i2, i3))
+        R32 = R3 @ R2
+        local = R32 @ R1
+        local[0] = root_init @ local[0]
+        self.local = local
+        offsets = rest - rest[np.maximum(PARENTS, 0)]
+        G = np.empty((NUM_JOINTS, 3, 3))
+        J = np.zeros((NUM_JOINTS, 3))
+        G[0] = local[0]
+        for level in LEVELS:
+            Gp = G[PARENTS[level]]
+            G[level] = Gp @ local[level]
+            J[level] = J[PARENTS[level]] + np.einsum("nab,nb->na", Gp, offsets[level])
+        self.G, self.J = G, J + self.trans
+        # World axis of every angle: angle 3 turns about base e3, angle 2 about base R3 e2,
+        # angle 1 about base R3 R2 e1 (base: the parent's global frame; the root's is root_init).
+        base = G[np.maximum(PARENTS, 0)]
+        base[0] = root_init
         axes = np.empty((NUM_JOINTS, 3, 3))
-        for j in range(NUM_JOINTS):
-            order = ROOT_ORDER if j == 0 else EULER_ORDER[j]
-            a = root_euler if j == 0 else angles[j - 1]
-            i1, i2, i3 = (_AXIS[c] for c in order)
-            base = root_init if j == 0 else self.G[PARENTS[j]]
-            # R = R3 R2 R1: angle 3 turns about base e3, angle 2 about base R3 e2, angle 1 about base R3 R2 e1.
-            R3 = axis_rotation(i3, a[i3])
-            R2 = axis_rotation(i2, a[i2])
-            axes[j, i3] = base[:, i3]
-            axes[j, i2] = (base @ R3)[:, i2]
-            axes[j, i1] = (base @ R3 @ R2)[:, i1]
-        self.axes = np.concatenate([axes[1:].reshape(-1, 3), axes[0]])          # (72, 3)
+        axes[n, i3] = base[n, :, i3]
+        axes[n, i2] = (base @ R3)[n, :, i2]
+        axes[n, i1] = (base @ R32)[n, :, i1]
+        self.axes = np.concatenate([axes[1:].reshape(-1, 3), axes[0]])          # (72, 3), parameter order
         self.pivots = np.concatenate([np.repeat(self.J[1:], 3, 0), np.repeat(self.J[:1], 3, 0)])
-        self.owner = np.concatenate([np.repeat(np.arange(1, NUM_JOINTS), 3), np.zeros(3, int)])
+        self.owner = OWNER
 
     def attached(self, joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:
         return self.J[joints] + np.einsum("nab,nb->na", self.G[joints], offsets)
@@ -119,7 +148,11 @@ class Pose:
     def point_jacobian(self, points: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """d point / d params, (P, 3, NP): rotations turn points below them; translation moves all."""
         mask = ANCESTORS[joints][:, self.owner]                                  # (P, 72)
-        d = np.cross(self.axes[None], points[:, None] - self.pivots[None])       # (P, 72, 3)
+        v = points[:, None] - self.pivots[None]                                  # (P, 72, 3)
+        a = self.axes
+        d = np.stack([a[:, 1] * v[..., 2] - a[:, 2] * v[..., 1],                  # axes x v, by components
+                      a[:, 2] * v[..., 0] - a[:, 0] * v[..., 2],                  # (np.cross is slow here)
+                      a[:, 0] * v[..., 1] - a[:, 1] * v[..., 0]], -1)
         jac = np.zeros((len(points), 3, NP))
         jac[:, :, :-3] = np.swapaxes(d * mask[..., None], 1, 2)
         jac[:, :, -3:] = np.eye(3)
@@ -138,6 +171,57 @@ class Pose:
         return jac
 
 
+class _PoseCache:
+    """The Pose of the last parameter vector: the Jacobian is asked for at the point the
+    residuals were just evaluated at, so each point's kinematics runs once."""
+
+    def __init__(self, rest, root_init):
+        self.rest, self.root_init, self.key, self.pose = rest, root_init, None, None
+
+    def __call__(self, p):
+        key = p.tobytes()
+        if key != self.key:
+            self.key, self.pose = key, Pose(p, self.rest, self.root_init)
+        return self.pose
+
+
+def bounded_lm(fun, jac, x0, lower, upper, iterations, damping=1e-3):
+    """Levenberg-Marquardt with each step projected into [lower, upper].
+
+    Marquardt's scaling (damping times diag(J^T J)); a step that does not lower the
+    cost is refused and the damping raised, one residual evaluation per iteration, so
+    the work per frame is fixed: `iterations` Jacobians and iterations + 1 residuals
+    (what scipy's max_nfev = iterations + 1 allows). Variables pinned at a bound
+    whose gradient pushes outward are held for the step (a projected method)."""
+    x = np.clip(np.asarray(x0, dtype=np.float64), lower, upper)
+    r = fun(x)
+    cost = r @ r
+    lam = damping
+    J = None
+    for _ in range(iterations):
+        if J is None:
+            J = jac(x)
+            A, g = J.T @ J, J.T @ r
+        free = ~(((x <= lower) & (g > 0)) | ((x >= upper) & (g < 0)))
+        Af = A[np.ix_(free, free)]
+        step = np.zeros_like(x)
+        d = np.diag(Af)
+        try:
+            step[free] = -np.linalg.solve(Af + lam * np.diag(np.maximum(d, 1e-9 * max(d.max(), 1.0))), g[free])
+        except np.linalg.LinAlgError:
+            lam *= 10.0
+            continue
+        x_new = np.clip(x + step, lower, upper)
+        r_new = fun(x_new)
+        cost_new = r_new @ r_new
+        if cost_new < cost:
+            x, r, cost, J = x_new, r_new, cost_new, None
+            lam = max(lam / 3.0, 1e-9)
+        else:
+            lam *= 4.0
+    return x
+
+
 def one_blas_thread():
     """A context with BLAS held to one thread. Each problem is one frame small, so BLAS
     threads only fight each other: on 2 cores the refiner ran 3.5x slower with two."""
@@ -153,6 +237,10 @@ class Refiner:
                  config: RefinerConfig = RefinerConfig()):
         self.rest = np.asarray(rest_joints, dtype=np.float64)
         self.markers, self.observed, self.all_sites, self.cfg = markers, observed, all_sites, config
+        # Every point a frame's terms need, solved in one pass: joints, markers, IMU sites.
+        self._bones = np.concatenate([np.arange(NUM_JOINTS), markers.joints, all_sites.bones])
+        self._offsets = np.concatenate([np.zeros((NUM_JOINTS, 3)), markers.offsets, all_sites.offsets])
+        self._cut = (NUM_JOINTS, NUM_JOINTS + len(markers.joints))
         lo, hi = LIMITS_RAD[..., 0].ravel(), LIMITS_RAD[..., 1].ravel()
         self.lower = np.concatenate([lo, np.full(6, -np.inf)])
         self.upper = np.concatenate([hi, np.full(6, np.inf)])
@@ -173,19 +261,24 @@ class Refiner:
     # --- residuals ---------------------------------------------------------------------
 
     def _frame_terms(self, pose: Pose, obs: FrameObservations, jac: bool):
+        """This frame's 3D, 2D and orientation residuals (and Jacobian rows), plus the IMU
+        sites' positions S (and dS/dparams) for the acceleration terms the caller adds."""
         c = self.cfg
         res, rows = [], []
+        a, b = self._cut
+        pts = pose.attached(self._bones, self._offsets)
+        dpts = pose.point_jacobian(pts, self._bones) if jac else None               # (points, 3, NP)
         s3 = np.sqrt(c.w_3d) / c.sigma_3d
-        res.append(((pose.J - obs.joints) * s3).ravel())
+        res.append(((pts[:a] - obs.joints) * s3).ravel())
         if jac:
-            rows.append(pose.point_jacobian(pose.J, np.arange(NUM_JOINTS)).reshape(-1, NP) * s3)
-        P = pose.attached(self.markers.joints, self.markers.offsets)
+            rows.append(dpts[:a].reshape(-1, NP) * s3)
+        P = pts[a:b]
         z = np.maximum(P[:, 2], 0.05)
         uv = P[:, :2] / z[:, None]
         w2 = np.sqrt(c.w_2d * np.clip(obs.confidence, 0, 1))[:, None] / c.sigma_2d
         res.append(((uv - obs.keypoints) * w2).ravel())
         if jac:
-            dP = pose.point_jacobian(P, self.markers.joints)                      # (M, 3, NP)
+            dP = dpts[a:b]
             duv = (dP[:, :2] * z[:, None, None] - P[:, :2, None] * dP[:, 2:3]) / (z ** 2)[:, None, None]
             rows.append((duv * w2[..., None]).reshape(-1, NP))
         so = np.sqrt(c.w_ori) / c.sigma_ori * obs.imu_observed[:, None, None]
@@ -193,7 +286,7 @@ class Refiner:
         res.append(((Rb - obs.imu_ori) * so).ravel())
         if jac:
             rows.append((pose.rotation_jacobian(self.observed.bones) * so[..., None]).reshape(-1, NP))
-        return res, rows
+        return res, rows, pts[b:], (dpts[b:] if jac else None)
 
     def _site_positions(self, pose: Pose):
         return pose.attached(self.all_sites.bones, self.all_sites.offsets)
@@ -202,33 +295,30 @@ class Refiner:
 
     def solve_frame(self, params0: np.ndarray, root_init: np.ndarray, obs: FrameObservations,
                     prev_sites: list[np.ndarray], prev_obs: FrameObservations | None = None) -> np.ndarray:
-        """Solve one frame. prev_sites: site positions at t-1 and t-2 (already solved), whose
+        """Solve one frame -> (parameters, their Pose). prev_sites: site positions at t-1 and t-2 (already solved), whose
         acceleration at t-1 is matched with the observations of t-1 (backward difference)."""
         c = self.cfg
         fps2 = c.fps ** 2
         use_acc = len(prev_sites) == 2 and prev_obs is not None
         sa = (np.sqrt(c.w_acc * prev_obs.site_trust)[:, None] / c.sigma_acc) if use_acc else None
 
+        pose_at = _PoseCache(self.rest, root_init)
+
         def fun(p):
-            pose = Pose(p, self.rest, root_init)
-            res, _ = self._frame_terms(pose, obs, False)
+            res, _, S, _ = self._frame_terms(pose_at(p), obs, False)
             if use_acc:
-                acc = (self._site_positions(pose) - 2 * prev_sites[0] + prev_sites[1]) * fps2
+                acc = (S - 2 * prev_sites[0] + prev_sites[1]) * fps2
                 res.append(((acc - prev_obs.site_acc) * sa).ravel())
             return np.concatenate(res)
 
         def jac(p):
-            pose = Pose(p, self.rest, root_init)
-            _, rows = self._frame_terms(pose, obs, True)
+            _, rows, _, dS = self._frame_terms(pose_at(p), obs, True)
             if use_acc:
-                S = self._site_positions(pose)
-                rows.append((pose.point_jacobian(S, self.all_sites.bones) * fps2 * sa[..., None]).reshape(-1, NP))
+                rows.append((dS * fps2 * sa[..., None]).reshape(-1, NP))
             return np.concatenate(rows)
 
-        x0 = np.clip(params0, self.lower + 1e-9, self.upper - 1e-9)
-        sol = least_squares(fun, x0, jac=jac, bounds=(self.lower, self.upper), method="trf",
-                            max_nfev=c.iterations + 1, x_scale="jac")
-        return sol.x
+        x = self._minimise(fun, jac, params0)
+        return x, pose_at(x)
 
     def run_streaming(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations],
                       progress=None):
@@ -244,10 +334,9 @@ class Refiner:
         sites: list[np.ndarray] = []
         for t in range(F):
             p0 = self.initial_params(init_local[t], init_root[t])
-            p = self.solve_frame(p0, init_local[t, 0], observations[t], sites[-2:][::-1] if len(sites) >= 2 else [],
-                                 observations[t - 1] if t else None)
-            pose = Pose(p, self.rest, init_local[t, 0])
-            local[t] = self.local_rotations(p, init_local[t, 0])
+            _, pose = self.solve_frame(p0, init_local[t, 0], observations[t],
+                                       sites[-2:][::-1] if len(sites) >= 2 else [], observations[t - 1] if t else None)
+            local[t] = pose.local
             root[t] = pose.J[0]
             sites.append(self._site_positions(pose))
             if progress is not None:
@@ -262,8 +351,40 @@ class Refiner:
         both neighbours held at the current estimate (centred differences for the
         accelerations at t-1, t and t+1). Each problem stays one frame big, so the cost
         is linear in the sequence length."""
+        import multiprocessing
+        c = self.cfg
+        F = len(observations)
+        # Worker processes need fork (Linux, macOS); Windows runs one window.
+        if c.workers > 1 and F >= 4 * c.window_overlap * c.workers and \
+                "fork" in multiprocessing.get_all_start_methods():
+            return self._run_offline_windows(init_local, init_root, observations, progress)
         with one_blas_thread():
             return self._run_offline(init_local, init_root, observations, progress)
+
+    def _run_offline_windows(self, init_local, init_root, observations, progress=None):
+        """Windows over the sequence, one per worker process, overlapping by window_overlap
+        frames so each window's edge (where it starts without acceleration history) is
+        dropped. Not identical to one long solve: the acceleration terms carry history
+        (double integration), so a window's slow drift differs from the long solve's by up
+        to centimetres; it is as accurate (tests/test_refiner.py), not the same."""
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        c, F = self.cfg, len(observations)
+        edges = np.linspace(0, F, c.workers + 1).round().astype(int)
+        spans = [(max(0, a - c.window_overlap), min(F, b + c.window_overlap), a, b) for a, b in zip(edges, edges[1:])]
+        serial = Refiner(self.rest, self.markers, self.observed, self.all_sites,
+                         RefinerConfig(**{**self.cfg.__dict__, "workers": 1}))
+        ctx = multiprocessing.get_context("fork")
+        local, root = np.empty((F, NUM_JOINTS, 3, 3)), np.empty((F, 3))
+        with ProcessPoolExecutor(len(spans), mp_context=ctx) as pool:
+            jobs = [pool.submit(serial.run_offline, init_local[s0:s1], init_root[s0:s1], observations[s0:s1])
+                    for s0, s1, _, _ in spans]
+            for (s0, _, a, b), job in zip(spans, jobs):
+                win_local, win_root = job.result()
+                local[a:b], root[a:b] = win_local[a - s0:b - s0], win_root[a - s0:b - s0]
+                if progress is not None:
+                    progress(b, F)
+        return local, root
 
     def _run_offline(self, init_local, init_root, observations, progress=None):
         F = len(observations)
@@ -274,16 +395,15 @@ class Refiner:
         params = [self.initial_params(s_local[t], s_root[t]) for t in range(F)]
         for t in range(F):                      # root turn relative to the network's, as in streaming
             params[t][-6:-3] = matrix_to_euler(roots[t].T @ s_local[t, 0], ROOT_ORDER)
-        sites = [self._site_positions(Pose(params[t], self.rest, roots[t])) for t in range(F)]
+        poses = [Pose(params[t], self.rest, roots[t]) for t in range(F)]
+        sites = [self._site_positions(pose) for pose in poses]
         for sweep in range(self.cfg.sweeps):
             for t in range(F):
-                params[t] = self._solve_centred(t, params, roots, sites, observations)
-                sites[t] = self._site_positions(Pose(params[t], self.rest, roots[t]))
+                params[t], poses[t] = self._solve_centred(t, params, roots, sites, observations)
+                sites[t] = self._site_positions(poses[t])
                 if progress is not None:
                     progress(F * (1 + sweep) + t + 1, total)
-        local = np.stack([self.local_rotations(params[t], roots[t]) for t in range(F)])
-        root = np.stack([Pose(params[t], self.rest, roots[t]).J[0] for t in range(F)])
-        return local, root
+        return np.stack([pose.local for pose in poses]), np.stack([pose.J[0] for pose in poses])
 
     def _solve_centred(self, t, params, roots, sites, observations):
         c = self.cfg
@@ -299,23 +419,33 @@ class Refiner:
             terms.append((1.0, sites[t + 2] - 2 * sites[t + 1], t + 1))
         scales = [np.sqrt(c.w_acc * observations[k].site_trust)[:, None] / c.sigma_acc for _, _, k in terms]
 
+        pose_at = _PoseCache(self.rest, roots[t])
+
         def fun(p):
-            pose = Pose(p, self.rest, roots[t])
-            res, _ = self._frame_terms(pose, obs, False)
-            S = self._site_positions(pose)
+            res, _, S, _ = self._frame_terms(pose_at(p), obs, False)
             for (coef, other, k), sc in zip(terms, scales):
                 res.append((((coef * S + other) * fps2 - observations[k].site_acc) * sc).ravel())
             return np.concatenate(res)
 
         def jac(p):
-            pose = Pose(p, self.rest, roots[t])
-            _, rows = self._frame_terms(pose, obs, True)
+            _, rows, _, dS = self._frame_terms(pose_at(p), obs, True)
             if terms:
-                dS = pose.point_jacobian(self._site_positions(pose), self.all_sites.bones)
                 for (coef, _, _), sc in zip(terms, scales):
                     rows.append((dS * coef * fps2 * sc[..., None]).reshape(-1, NP))
             return np.concatenate(rows)
 
-        x0 = np.clip(params[t], self.lower + 1e-9, self.upper - 1e-9)
-        return least_squares(fun, x0, jac=jac, bounds=(self.lower, self.upper), method="trf",
-                             max_nfev=c.iterations + 1, x_scale="jac").x
+        x = self._minimise(fun, jac, params[t])
+        return x, pose_at(x)
+
+    # --- the solver --------------------------------------------------------------------
+
+    def _minimise(self, fun, jac, x0):
+        """At most `iterations` steps from x0 inside the bounds; fun/jac: residuals, Jacobian."""
+        c = self.cfg
+        if c.solver == "scipy":
+            x0 = np.clip(x0, self.lower + 1e-9, self.upper - 1e-9)
+            return least_squares(fun, x0, jac=jac, bounds=(self.lower, self.upper), method="trf",
+                                 max_nfev=c.iterations + 1, x_scale="jac").x
+        if c.solver != "lm":
+            raise ValueError(f"unknown solver {c.solver!r} (lm or scipy)")
+        return bounded_lm(fun, jac, x0, self.lower, self.upper, c.iterations, c.damping)

@@ -178,14 +178,22 @@ def _check_order(order: str) -> tuple[int, int, int]:
 def axis_rotation(axis: int, angle: np.ndarray) -> np.ndarray:
     """Rotation by `angle` (radians, shape (...,)) about coordinate axis 0, 1 or 2."""
     angle = np.asarray(angle, dtype=np.float64)
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros(angle.shape + (3, 3))
-    i, j = (axis + 1) % 3, (axis + 2) % 3
-    R[..., axis, axis] = 1.0
-    R[..., i, i] = c
-    R[..., j, j] = c
-    R[..., j, i] = s
-    R[..., i, j] = -s
+    return axis_rotations(np.full(angle.shape, axis), angle)
+
+
+def axis_rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotations about a coordinate axis each, (...,) axes in {0, 1, 2} and angles -> (..., 3, 3)."""
+    axes = np.asarray(axes, dtype=np.int64)
+    angles = np.asarray(angles, dtype=np.float64)
+    c, s = np.cos(angles), np.sin(angles)
+    R = np.zeros(angles.shape + (3, 3))
+    flat, a = R.reshape(-1, 3, 3), axes.ravel()
+    i, j, n = (a + 1) % 3, (a + 2) % 3, np.arange(a.size)
+    flat[n, a, a] = 1.0
+    flat[n, i, i] = c.ravel()
+    flat[n, j, j] = c.ravel()
+    flat[n, j, i] = s.ravel()
+    flat[n, i, j] = -s.ravel()
     return R
 
 

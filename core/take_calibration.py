@@ -58,16 +58,45 @@ def _pose_window(frame: int, n: int, window: int, what: str, take: Take) -> np.n
     return np.arange(max(0, frame - window), min(n, frame + window + 1))
 
 
+def _pose_frames(kp: Keypoints, apose_frame, tpose_frame, take: Take, notes: list[str],
+                 explicit: dict) -> tuple[int, int]:
+    """The given pose frames, or ones found in the keypoints where take.json's are missing
+    or invalid (an explicit argument outside the video is checked later, as an error)."""
+    from .pose_frames import find_pose_frames
+    given = {"A-pose": apose_frame, "T-pose": tpose_frame}
+    bad = {k: v for k, v in given.items()
+           if v is None or (not explicit[k] and not 0 <= int(v) < len(kp))}
+    if not bad:
+        return int(apose_frame), int(tpose_frame)
+    found = find_pose_frames(kp)
+    out = dict(given)
+    for what, value in bad.items():
+        frame = found.apose if what == "A-pose" else found.tpose
+        why = "not given" if value is None else f"{value} is outside the video (0 to {len(kp) - 1})"
+        if frame is None:
+            raise InputError(f"{what} frame {why}, and no still {what} was found in the keypoints; "
+                             "give calibration.apose_frame / tpose_frame in take.json (or --apose-frame / "
+                             "--tpose-frame)", path=str(take.root))
+        notes.append(f"{what} frame {why}: found the {what} held at frame {frame}")
+        out[what] = frame
+    return int(out["A-pose"]), int(out["T-pose"])
+
+
 def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int | None = None,
                    yaw_deg: float | None = None, pitch_deg: float | None = None, window: int | None = None,
                    offset: float | str | None = None, progress: Progress | None = None) -> TakeCalibration:
-    """Arguments left None come from take.json; the result is saved to calibration.json."""
+    """Arguments left None come from take.json; the result is saved to calibration.json.
+
+    A pose frame that take.json does not give, or gives outside the video, is looked
+    for in the keypoints (core.pose_frames) and the notes say so; only when no frame
+    holds the pose does calibration stop. Frames passed as arguments are used as given."""
     cfg = take.calibration
+    for what, frame in (("A-pose", apose_frame), ("T-pose", tpose_frame)):
+        if frame is not None and frame < 0:
+            raise InputError(f"the {what} frame {frame} is negative", path=str(take.root), frame=frame)
+    explicit = {"A-pose": apose_frame is not None, "T-pose": tpose_frame is not None}
     apose_frame = cfg.get("apose_frame") if apose_frame is None else apose_frame
     tpose_frame = cfg.get("tpose_frame") if tpose_frame is None else tpose_frame
-    if apose_frame is None or tpose_frame is None:
-        raise InputError("calibration needs an A-pose frame and a T-pose frame (calibration.apose_frame and "
-                         "tpose_frame in take.json, or --apose-frame/--tpose-frame)", path=str(take.root))
     yaw_deg = float(cfg.get("yaw_deg", 0.0) if yaw_deg is None else yaw_deg)
     pitch_deg = float(cfg.get("pitch_deg", 0.0) if pitch_deg is None else pitch_deg)
     window = int(cfg.get("window", DEFAULT_WINDOW) if window is None else window)
@@ -75,6 +104,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
 
     kp, source = take_keypoints(take, progress)
     notes = [source]
+    apose_frame, tpose_frame = _pose_frames(kp, apose_frame, tpose_frame, take, notes, explicit)
     rec = take.load_imu()
     notes += rec.notes
     site_to_sensor = resolve_mapping(rec, take.sensor_map, take.sites)

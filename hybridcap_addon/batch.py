@@ -40,8 +40,8 @@ def build_parser():
 class _Progress:
     """Progress lines every 2 s (a log, not a terminal bar: batch output is often piped)."""
 
-    def __init__(self):
-        self._last, self._total, self._stages = -1.0, None, ["detect", "refine"]
+    def __init__(self, stages=("detect", "refine")):
+        self._last, self._total, self._stages = -1.0, None, list(stages)
 
     def __call__(self, done, total):
         if total != self._total:
@@ -49,7 +49,7 @@ class _Progress:
             self._stage = self._stages.pop(0) if len(self._stages) > 1 else self._stages[0]
         now = time.perf_counter()
         if done == total or now - self._last > 2.0:
-            print(f"  {self._stage} {done}/{total}", flush=True)
+            print(f"  {self._stage} {done}/{total}", file=sys.stderr, flush=True)
             self._last = now
 
 
@@ -92,7 +92,8 @@ def capture_to_blend(args) -> dict:
         if s.clip is None:
             raise HybridCapError("the take has no video to put behind the overlay")
         context.scene.render.resolution_percentage = max(1, min(100, args.overlay_percent))
-        overlay_render.render_overlay(context.scene, s.clip, args.overlay)
+        overlay_render.render_overlay(context.scene, s.clip, args.overlay, progress=_Progress(["overlay"]),
+                                      quiet=True)
         print(f"wrote overlay {args.overlay}")
     return {"shot": s, "result": result}
 

@@ -6,6 +6,9 @@ Camera background images are viewport-only, so the video goes in through a
 MovieClip node scaled to the render size under an Alpha Over, with a
 transparent film.
 """
+import os
+import sys
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 import bpy
@@ -48,11 +51,28 @@ def use_workbench(scene):
     shading.show_cavity = False
 
 
-def render_overlay(scene, clip, output, frame_start=None, frame_end=None, show_body=True, body=None):
+@contextmanager
+def _quiet_stdout():
+    """Blender logs lines per rendered frame on the process's stdout (C level): a batch
+    log wants one progress line instead, so fd 1 goes to /dev/null meanwhile."""
+    sys.stdout.flush()
+    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def render_overlay(scene, clip, output, frame_start=None, frame_end=None, show_body=True, body=None,
+                   progress=None, quiet=False):
     """Write the overlay for frames frame_start..frame_end (default: the scene's).
 
     output ending in .mp4 -> one H.264 video; otherwise a folder of PNG frames.
-    show_body=False hides `body` so only the video and the preview are drawn."""
+    show_body=False hides `body` so only the video and the preview are drawn.
+    progress(done, total) is called after each frame; quiet silences Blender's own log."""
     setup_compositor(scene, clip)
     if scene.render.engine not in ("BLENDER_WORKBENCH", "CYCLES"):
         use_workbench(scene)            # EEVEE needs a GPU context: minutes per frame headless
@@ -77,8 +97,20 @@ def render_overlay(scene, clip, output, frame_start=None, frame_end=None, show_b
         r.image_settings.file_format = "PNG"
         r.filepath = str(output / "overlay_")
         r.use_file_extension = True
+    total = scene.frame_end - scene.frame_start + 1
+    done = [0]
+
+    def frame_written(*_):
+        done[0] += 1
+        progress(done[0], total)
+
+    if progress is not None:
+        bpy.app.handlers.render_write.append(frame_written)
     try:
-        bpy.ops.render.render(animation=True, scene=scene.name)
+        with _quiet_stdout() if quiet else nullcontext():
+            bpy.ops.render.render(animation=True, scene=scene.name)
     finally:
+        if frame_written in bpy.app.handlers.render_write:
+            bpy.app.handlers.render_write.remove(frame_written)
         scene.frame_start, scene.frame_end, r.filepath = old
     return output

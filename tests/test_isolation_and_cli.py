@@ -46,11 +46,6 @@ def test_cli_info(capsys):
     assert "upper_arm 0.2" in out and "blazepose33: 33 keypoints" in out and "body25: 25 keypoints" in out
 
 
-def test_cli_demo_says_not_yet(capsys):
-    assert cli.main(["demo"]) == 2
-    assert "not yet" in capsys.readouterr().err
-
-
 def test_console_script_installed():
     exe = Path(sys.executable).with_name("hybridcap")
     out = subprocess.run([str(exe), "--version"], capture_output=True, text=True)

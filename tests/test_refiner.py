@@ -95,3 +95,62 @@ def test_limits_table_is_complete_and_mirrored():
     for k, order in enumerate(EULER_ORDER[1:]):
         middle = "XYZ".index(order[1])
         assert np.all(np.abs(lim[k, middle]) <= 85.0), (k, order)
+
+
+def test_pose_matches_generic_kinematics_and_its_jacobians_match_finite_differences(template):
+    from core.refiner import NP, Pose
+    from core.rotations import axis_angle_to_matrix as aa2m
+    rng = np.random.default_rng(4)
+    s = _scene(template, frames=3)
+    refiner = s["refiner"]
+    params = np.concatenate([rng.uniform(-0.4, 0.4, NP - 3), [0.1, -0.2, 4.0]])
+    root_init = aa2m(np.array([np.pi, 0.2, 0.1]))
+    pose = Pose(params, s["rest"], root_init)
+    local = refiner.local_rotations(params, root_init)
+    G, J = forward_kinematics(local, s["rest"] - s["rest"][0], params[-3:])
+    np.testing.assert_allclose(pose.G, G, atol=1e-12)
+    np.testing.assert_allclose(pose.J, J, atol=1e-12)
+    bones = np.arange(24)
+    points = pose.attached(bones, rng.normal(scale=0.1, size=(24, 3)))
+    offsets = np.einsum("nba,nb->na", pose.G, points - pose.J)          # the same points, in bone frames
+    dP, dR = pose.point_jacobian(points, bones), pose.rotation_jacobian(bones)
+    h = 1e-6
+    for k in rng.choice(NP, 12, replace=False):
+        e = np.zeros(NP)
+        e[k] = h
+        plus, minus = Pose(params + e, s["rest"], root_init), Pose(params - e, s["rest"], root_init)
+        fd_p = (plus.attached(bones, offsets) - minus.attached(bones, offsets)) / (2 * h)
+        fd_r = (plus.G - minus.G) / (2 * h)
+        np.testing.assert_allclose(dP[..., k], fd_p, atol=1e-6)
+        np.testing.assert_allclose(dR[..., k], fd_r, atol=1e-6)
+
+
+def test_bounded_lm_solves_a_bounded_problem_and_respects_the_box():
+    from core.refiner import bounded_lm
+    target = np.array([0.5, 2.0, -3.0])
+    lower, upper = np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0])
+
+    def fun(x):                                        # a mildly nonlinear fit
+        return np.concatenate([x - target, 0.1 * np.sin(x)])
+
+    def jac(x):
+        return np.vstack([np.eye(3), 0.1 * np.diag(np.cos(x))])
+
+    x = bounded_lm(fun, jac, np.zeros(3), lower, upper, iterations=20)
+    assert np.all(x >= lower) and np.all(x <= upper)
+    np.testing.assert_allclose(x[1:], [1.0, -1.0], atol=1e-9)          # pinned at the bounds
+    assert abs(x[0] + 0.1 * np.sin(x[0]) * 0.1 * np.cos(x[0]) - 0.5) < 1e-3   # stationary in the free one
+
+
+def test_offline_windows_in_worker_processes_are_as_accurate_as_one_serial_solve(template):
+    s = _scene(template, frames=250, seed=2)
+    local0, root0 = s["noisy"], s["root_n"]
+    serial = s["refiner"].run_offline(local0, root0, s["obs"])
+    windows = Refiner(s["rest"], s["ms"], s["obs_sites"], s["refiner"].all_sites,
+                      RefinerConfig(fps=60.0, workers=2, window_overlap=30)).run_offline(local0, root0, s["obs"])
+    J1 = forward_kinematics(serial[0], s["rest"] - s["rest"][0], serial[1])[1]
+    J2 = forward_kinematics(windows[0], s["rest"] - s["rest"][0], windows[1])[1]
+    # Same shape, same accuracy (the windows drift differently, so not the same numbers).
+    assert J1.shape == J2.shape
+    assert abs(mpjpe(J2, s["J"]) - mpjpe(J1, s["J"])) < 3.0      # mm
+    assert mpjpe(J2, s["J"]) < mpjpe(s["Jn"], s["J"])

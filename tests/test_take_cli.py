@@ -60,3 +60,37 @@ def test_take_json_errors(tmp_path, text, message):
 def test_missing_take_json(tmp_path):
     with pytest.raises(InputError, match="no take.json"):
         load_take(tmp_path)
+
+
+def test_missing_or_invalid_pose_frames_in_take_json_are_found_in_the_keypoints(tmp_path, template, capsys):
+    synthetic_take(tmp_path / "take", template)
+    take = json.loads((tmp_path / "take" / "take.json").read_text())
+    take["calibration"] = {"tpose_frame": 900}              # A-pose missing, T-pose outside the video
+    (tmp_path / "take" / "take.json").write_text(json.dumps(take))
+    assert cli.main(["calibrate", str(tmp_path / "take"), "--offset", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "A-pose frame not given: found the A-pose held at frame" in out
+    assert "T-pose frame 900 is outside the video (0 to 119): found the T-pose held at frame" in out
+    c = load_calibration(tmp_path / "take" / "calibration.json")
+    assert c.apose_frame < 78 and c.tpose_frame >= 102       # the holds: A before the rise, T after 3.4 s
+
+
+def test_pose_frames_found_in_projected_keypoints_of_the_sample_take():
+    from pathlib import Path
+
+    from core.camera import project
+    from core.keypoints import Keypoints
+    from core.motion import load_motion
+    from core.pose_frames import find_pose_frames
+    from core.template import load_template
+    sample = Path(__file__).resolve().parents[1] / "samples" / "demo_take"
+    truth = json.loads((sample / "gt.json").read_text())
+    gt = load_motion(sample / "gt.npz")
+    G, J = gt.forward()
+    intr = load_take(sample).intrinsics(640, 480)
+    px, _ = project(load_template().marker_set("blazepose33").positions(G, J), intr)
+    found = find_pose_frames(Keypoints("blazepose33", px, np.ones(px.shape[:2]), 640, 480, 30.0, "gt"))
+    assert abs(found.apose - truth["apose_frame"]) <= 3 and abs(found.tpose - truth["tpose_frame"]) <= 3
+    # A clip with neither pose held: nothing found rather than a wrong frame.
+    dance = Keypoints("blazepose33", px[110:], np.ones(px[110:].shape[:2]), 640, 480, 30.0, "gt")
+    assert find_pose_frames(dance).tpose is None
