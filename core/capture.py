@@ -66,6 +66,41 @@ def network_accelerations(G: np.ndarray, J: np.ndarray, sites, fps: float) -> np
     return acc
 
 
+def network_root(out: dict, canonical: np.ndarray, confidence: np.ndarray, body) -> np.ndarray:
+    """The pelvis in the camera frame, (F, 3), solved in closed form from the keypoints and
+    the network's pose; the network's own root tracker only where too few keypoints are seen."""
+    ms = body.marker_set("blazepose33")
+    markers_rel = ms.positions(out["global"], out["refined"])
+    return solve_root(markers_rel, canonical, confidence, fallback=out["root"])
+
+
+def refine_motion(out: dict, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray, ori: np.ndarray,
+                  acc: np.ndarray, observed: np.ndarray, sites, body, config: RefinerConfig,
+                  mode: str = "offline", progress=None) -> tuple[np.ndarray, np.ndarray]:
+    """The refiner on a network output: (F, 24, 3, 3) local rotations and (F, 3) pelvis.
+
+    ori (F, N, 3, 3) and acc (F, N, 3): the observed IMUs' bone orientations and
+    accelerations in the camera frame, observed (F, N) where they hold data; `sites`
+    their names. The other sites' accelerations come from the network (trust gamma_network)."""
+    n_frames = len(root)
+    all_sites = body.imu_sites(SITE_NAMES)
+    joints_cam = out["refined"] + root[:, None]
+    net_acc = network_accelerations(out["global"], joints_cam, all_sites, config.fps)
+    obs_idx = [SITE_NAMES.index(s) for s in sites]
+    observations = []
+    for t in range(n_frames):
+        site_acc = net_acc[t].copy()
+        trust = np.full(len(SITE_NAMES), config.gamma_network)
+        for n, s in enumerate(obs_idx):
+            if observed[t, n]:
+                site_acc[s], trust[s] = acc[t, n], config.gamma_observed
+        observations.append(FrameObservations(joints_cam[t], canonical[t], confidence[t], ori[t],
+                                              observed[t], site_acc, trust))
+    refiner = Refiner(body.rest_joints, body.marker_set("blazepose33"), body.imu_sites(sites), all_sites, config)
+    run = refiner.run_offline if mode == "offline" else refiner.run_streaming
+    return run(out["local"], root, observations, progress)
+
+
 def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: bool = True,
             config: RefinerConfig | None = None, progress=None, body=None, workers: int = 1) -> CaptureResult:
     """progress(done, total) is called through detection, then through refinement; it may
@@ -122,37 +157,16 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
         out = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
     seconds["network"] = time.perf_counter() - t1
     rest = template.rest_joints
-    # The root from the keypoints and the network's pose (closed form); the network's own
-    # root tracker is kept only where too few keypoints are seen.
-    ms = template.marker_set("blazepose33")
-    markers_rel = ms.positions(out["global"], out["refined"])
-    root = solve_root(markers_rel, kp.canonical(intr), kp.confidence, fallback=out["root"])
+    canon = kp.canonical(intr)
+    root = network_root(out, canon, kp.confidence, template)
     local = out["local"]
     net_motion = Motion(local, root - rest[0], kp.fps, rest, "camera", {"stage": "network"})
     if refine:
         t2 = time.perf_counter()
-        all_sites = template.imu_sites(SITE_NAMES)
-        observed_sites = template.imu_sites(take.sites)
         cfg = config or RefinerConfig(fps=kp.fps, workers=workers)
-        joints_cam = out["refined"] + root[:, None]
-        G = out["global"]
-        net_acc = network_accelerations(G, joints_cam, all_sites, kp.fps)
-        meas_acc = calib.accelerations(imu.acc)
         ori = calib.bone_orientations(imu.sites, imu.quats)
-        canon = kp.canonical(intr)
-        obs_idx = [SITE_NAMES.index(s) for s in imu.sites]
-        observations = []
-        for t in range(n_frames):
-            site_acc = net_acc[t].copy()
-            trust = np.full(len(SITE_NAMES), cfg.gamma_network)
-            for n, s in enumerate(obs_idx):
-                if imu.observed[t, n]:
-                    site_acc[s], trust[s] = meas_acc[t, n], cfg.gamma_observed
-            observations.append(FrameObservations(joints_cam[t], canon[t], kp.confidence[t], ori[t],
-                                                  imu.observed[t], site_acc, trust))
-        refiner = Refiner(rest, ms, observed_sites, all_sites, cfg)
-        run = refiner.run_offline if mode == "offline" else refiner.run_streaming
-        local, root = run(local, root, observations, progress)
+        local, root = refine_motion(out, root, canon, kp.confidence, ori, calib.accelerations(imu.acc),
+                                    imu.observed, imu.sites, template, cfg, mode, progress)
         seconds["refiner"] = time.perf_counter() - t2
     motion = Motion(local, root - rest[0], kp.fps, rest, "camera", {"stage": "refined" if refine else "network"})
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)

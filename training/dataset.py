@@ -31,6 +31,27 @@ from .occlusion import occluded
 FORMAT = 1
 
 
+class ScaledBody:
+    """The template's markers and IMU sites on another skeleton (a synthetic performer):
+    offsets from their joints scale with the body's height (pelvis to head)."""
+
+    def __init__(self, rest_joints: np.ndarray):
+        template = load_template()
+        self.rest_joints = np.asarray(rest_joints, dtype=np.float64)
+        self.key_bone_lengths = key_bone_lengths(self.rest_joints)
+        self.scale = float(np.linalg.norm(self.rest_joints[15] - self.rest_joints[0]) /
+                           np.linalg.norm(template.rest_joints[15] - template.rest_joints[0]))
+        self._template = template
+
+    def marker_set(self, name: str = "blazepose33"):
+        ms = self._template.marker_set(name)
+        return type(ms)(ms.name, ms.keypoints, ms.landmarks, ms.joints, ms.offsets * self.scale)
+
+    def imu_sites(self, names=None):
+        sites = self._template.imu_sites(names)
+        return type(sites)(sites.names, sites.bones, sites.offsets * self.scale)
+
+
 @dataclass
 class GenerationConfig:
     seq_len: int = 360               # frames (6 s at 60 fps), as the paper trains
@@ -55,13 +76,9 @@ def make_sequence(motion: Motion, cfg: GenerationConfig, rng: np.random.Generato
     all_views = dome(rng, centre)
     pick = rng.choice(len(all_views), size=cfg.views, replace=False)
     views = [all_views[i] for i in pick]
-    ms = template.marker_set(cfg.marker_set)
-    # Markers and sites scale with the body (offsets from joints scale with height).
-    scale = float(np.linalg.norm(motion.rest_joints[15] - motion.rest_joints[0]) /
-                  np.linalg.norm(template.rest_joints[15] - template.rest_joints[0]))
-    ms = type(ms)(ms.name, ms.keypoints, ms.landmarks, ms.joints, ms.offsets * scale)
-    sites = template.imu_sites(SITE_NAMES)
-    sites = type(sites)(sites.names, sites.bones, sites.offsets * scale)
+    body = ScaledBody(motion.rest_joints)
+    ms = body.marker_set(cfg.marker_set)
+    sites = body.imu_sites(SITE_NAMES)
     knoise = KeypointNoise(**{**asdict(KeypointNoise.load()), **cfg.keypoint_noise})
     markers = ms.positions(G, J)
     px, conf, K, R, t = [], [], [], [], []

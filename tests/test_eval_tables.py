@@ -1,0 +1,42 @@
+"""The evaluation command: tables, orderings and plots from whatever networks exist."""
+import json
+import shutil
+
+import numpy as np
+
+from core.network import NETWORK_PATH
+from test_training_data import _clips
+from training import eval_tables
+from training.dataset import GenerationConfig, generate
+
+
+def test_eval_tables_on_a_tiny_split(template, tmp_path, rng):
+    generate(_clips(template, rng, n=1, frames=150), tmp_path / "split",
+             GenerationConfig(seq_len=90, stride=60, views=2, copies=1, per_shard=4, seed=3, time_scale=(1.0, 1.0)))
+    runs = tmp_path / "runs"
+    (runs / "ours").mkdir(parents=True)
+    shutil.copy(NETWORK_PATH, runs / "ours" / "weights.npz")          # only "ours": other rows are left out
+    out = tmp_path / "docs"
+    assert eval_tables.main(["--data", str(tmp_path / "split"), "--runs", str(runs), "--out", str(out),
+                             "--mode", "streaming"]) == 0
+    text = (out / "evaluation.md").read_text()
+    assert "missing (rows left out): imu12, imu2, imu_only, no_bone_lengths, no_skip, rgb_only" in text
+    assert "| HybridCap network (4 IMUs + RGB) |" in text and "| w/o inference module (optimisation only) |" in text
+    assert "| RGB only (network) |" not in text
+    assert "the 4-IMU hybrid beats RGB only: not measured" in text
+    res = json.loads((out / "evaluation.json").read_text())["synthetic"]
+    full, net = res["HybridCap (network + optimisation)"], res["HybridCap network (4 IMUs + RGB)"]
+    # (random poses, so the numbers are poor; the shapes and bookkeeping are what is checked here)
+    assert all(np.isfinite(full[k]) for k in ("mpjpe_mm", "pa_mpjpe_mm", "pck_0.2", "accel_err", "limbs_mm"))
+    assert 0 < full["mpjpe_mm"] < 500 and full["limbs_mm"] > 0 and full["torso_mm"] > 0
+    assert res["w/o optimisation"] == net                             # the same thing, measured twice
+    assert (out / "evaluation_synthetic.png").stat().st_size > 5000
+
+
+def test_orderings_say_whether_each_holds():
+    res = {"HybridCap network (4 IMUs + RGB)": {"mpjpe_mm": 80.0}, "RGB only (network)": {"mpjpe_mm": 120.0},
+           "4 IMUs only, TransPose-style (network)": {"mpjpe_mm": 79.0}}
+    lines = "\n".join(eval_tables.orderings(res))
+    assert "beats RGB only: holds (80.0 vs 120.0" in lines
+    assert "beats 4 IMUs only: does NOT hold (80.0 vs 79.0" in lines
+    assert "12 IMUs beat 4: not measured" in lines
