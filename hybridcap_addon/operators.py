@@ -294,6 +294,18 @@ def _motion(context):
     return load_motion(path)
 
 
+def _placed_take(context):
+    """The take, its keypoints and intrinsics, and the captured motion on the floor, with the
+    take's camera moved to see it: (take, kp, intr, ext, world Motion, camera)."""
+    from . import shot
+    take = _load_take(context)
+    kp, intr = _take_view(take)
+    ext, world = shot.world_view(_motion(context))
+    cam, _ = shot.place_camera(context, intr, ext, len(world), world.fps, take.video,
+                               _settings(context).frame_start)
+    return take, kp, intr, ext, world, cam
+
+
 class HYBRIDCAP_OT_bake(_Guarded, bpy.types.Operator):
     """Bake the captured motion onto the active armature as a new action (with an NLA strip)"""
     bl_idname = "hybridcap.bake"
@@ -306,13 +318,9 @@ class HYBRIDCAP_OT_bake(_Guarded, bpy.types.Operator):
 
     def run(self, context):
         from ..core.bone_maps import load_bone_map
-        from . import bake, shot
+        from . import bake
         s = _settings(context)
-        take = _load_take(context)
-        motion = _motion(context)
-        kp, intr = _take_view(take)
-        ext, world = shot.world_view(motion)
-        shot.place_camera(context, intr, ext, len(world), world.fps, take.video, s.frame_start)
+        take, _, _, _, world, _ = _placed_take(context)
         bone_map = None if s.bone_map == "AUTO" else \
             load_bone_map(bpy.path.abspath(s.bone_map_file)) if s.bone_map == "CUSTOM" else s.bone_map
         rig = _active_rig(context)
@@ -338,13 +346,10 @@ class HYBRIDCAP_OT_preview(_Guarded, bpy.types.Operator):
 
     def run(self, context):
         from . import shot
-        s = _settings(context)
-        take = _load_take(context)
-        kp, intr = _take_view(take)
-        ext, world = shot.world_view(_motion(context))
-        cam, _ = shot.place_camera(context, intr, ext, len(world), world.fps, take.video, s.frame_start)
+        take, kp, intr, ext, world, cam = _placed_take(context)
         context.scene.camera = cam
-        ov = shot.add_preview(context, kp, intr, ext, world, s.frame_start, name=f"{take.root.name} Preview")
+        ov = shot.add_preview(context, kp, intr, ext, world, _settings(context).frame_start,
+                              name=f"{take.root.name} Preview")
         self.report({"INFO"}, f"Added {ov.name}")
         return {"FINISHED"}
 

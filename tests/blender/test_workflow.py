@@ -181,3 +181,30 @@ def test_operator_errors_name_the_problem(extension, empty_scene, tmp_path):
     s.take_dir = ""
     with pytest.raises(RuntimeError, match="choose a take folder"):
         bpy.ops.hybridcap.capture()
+
+
+@pytest.mark.blender
+def test_background_job_reports_progress_and_cancels(extension):
+    import importlib
+    import threading
+    jobs = importlib.import_module(extension + ".hybridcap_addon.jobs")
+    errors = importlib.import_module(extension + ".core.errors")
+    release = threading.Event()
+
+    def work(n, progress):
+        for i in range(n):
+            progress(i + 1, n)
+            if i == 4:
+                release.wait(5)            # hold here until the test has cancelled
+        return "done"
+
+    job = jobs.BackgroundJob(work, 1000).start()
+    while job.done < 5:
+        pass
+    assert job.fraction == 5 / 1000 and not job.finished
+    job.cancel()
+    release.set()
+    job.wait(5)
+    assert job.finished and isinstance(job.error, errors.Cancelled) and job.result is None
+    ok = jobs.BackgroundJob(work, 3).start().wait(5)
+    assert ok.result == "done" and ok.error is None and ok.fraction == 1.0
