@@ -198,9 +198,11 @@ def test_background_job_reports_progress_and_cancels(extension):
                 release.wait(5)            # hold here until the test has cancelled
         return "done"
 
+    import time
     job = jobs.BackgroundJob(work, 1000).start()
-    while job.done < 5:
-        pass
+    deadline = time.monotonic() + 5
+    while job.done < 5 and time.monotonic() < deadline:
+        time.sleep(0.001)
     assert job.fraction == 5 / 1000 and not job.finished
     job.cancel()
     release.set()
