@@ -219,6 +219,54 @@ class HYBRIDCAP_OT_import_openpose(_Guarded, bpy.types.Operator):
         return {"FINISHED"}
 
 
+class HYBRIDCAP_OT_import_imu(_Guarded, bpy.types.Operator):
+    """Use IMU logs for the take: read them, check the sensor-to-body assignment, offer the sync
+    offset, and write the imu section of take.json"""
+    bl_idname = "hybridcap.import_imu"
+    bl_label = "Import IMU Logs"
+    bl_options = {"REGISTER"}
+
+    def run(self, context):
+        import dataclasses
+        import json
+
+        from ..core.imu_resample import resolve_mapping
+        from ..core.take import TAKE_FILE
+        s = _settings(context)
+        take = _load_take(context)
+        src = Path(bpy.path.abspath(s.imu_path))
+        if s.imu_format == "movella_dot" and src.is_dir():
+            files = sorted(src.glob("*.csv"))
+        else:
+            files = [src]
+        if not files or not all(f.is_file() for f in files):
+            raise HybridCapError(f"no IMU log at {src}")
+        sites = ("left_lower_arm", "right_lower_arm", "left_lower_leg", "right_lower_leg")
+        chosen = {getattr(s, f"sensor_{site}").strip(): site for site in sites if getattr(s, f"sensor_{site}").strip()}
+        trial = dataclasses.replace(take, imu_format=s.imu_format, imu_files=files, imu_options={},
+                                    sensor_map=chosen or None)
+        rec = trial.load_imu()                       # the core readers: errors name the file and line
+        mapping = resolve_mapping(rec, trial.sensor_map, trial.sites)
+        s.imu_sensors = ", ".join(rec.sensors)
+        path = take.root / TAKE_FILE
+        data = json.loads(path.read_text())
+        rel = [str(f.relative_to(take.root)) if f.is_relative_to(take.root) else str(f) for f in files]
+        data["imu"] = {"format": s.imu_format, "files": rel}
+        if chosen:
+            data["imu"]["sensors"] = chosen
+        path.write_text(json.dumps(data, indent=2))
+        note = ""
+        if take.video is not None and s.offset_auto:
+            from ..core.sync import estimate_offset
+            kp, _ = _take_view(take)
+            est = estimate_offset(kp, [rec.sensor(n) for n in mapping.values()], rec.up)
+            s.offset_s = est.offset_s
+            note = f"; sync offset estimated {est.offset_s:+.3f} s (confidence {est.confidence:.2f})"
+        self.report({"INFO"}, f"{path.name}: {s.imu_format}, " +
+                    ", ".join(f"{site} <- {sensor}" for site, sensor in mapping.items()) + note)
+        return {"FINISHED"}
+
+
 # --- 3. Calibrate ----------------------------------------------------------------------------
 
 class HYBRIDCAP_OT_set_pose_frame(bpy.types.Operator):
@@ -373,6 +421,7 @@ class HYBRIDCAP_OT_render_overlay(_Guarded, bpy.types.Operator):
 
 
 CLASSES = (HYBRIDCAP_OT_add_template, HYBRIDCAP_OT_rig_template, HYBRIDCAP_OT_import_take,
-           HYBRIDCAP_OT_detect_keypoints, HYBRIDCAP_OT_import_openpose, HYBRIDCAP_OT_set_pose_frame,
+           HYBRIDCAP_OT_detect_keypoints, HYBRIDCAP_OT_import_openpose, HYBRIDCAP_OT_import_imu,
+           HYBRIDCAP_OT_set_pose_frame,
            HYBRIDCAP_OT_calibrate, HYBRIDCAP_OT_capture, HYBRIDCAP_OT_bake, HYBRIDCAP_OT_preview,
            HYBRIDCAP_OT_render_overlay)

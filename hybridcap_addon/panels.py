@@ -46,6 +46,15 @@ class HYBRIDCAP_PT_take(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.prop(s, "openpose_dir", text="")
         row.operator("hybridcap.import_openpose", text="OpenPose")
+        box = layout.box()
+        box.prop(s, "imu_format")
+        box.prop(s, "imu_path")
+        col = box.column(align=True)
+        for site in ("left_lower_arm", "right_lower_arm", "left_lower_leg", "right_lower_leg"):
+            col.prop(s, f"sensor_{site}")
+        box.operator("hybridcap.import_imu", icon="IMPORT")
+        if s.imu_sensors:
+            box.label(text=f"In the log: {s.imu_sensors}")
         row = layout.row(align=True)
         row.prop(s, "offset_auto")
         sub = row.row()

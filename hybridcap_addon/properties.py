@@ -8,6 +8,19 @@ class HybridCapSettings(bpy.types.PropertyGroup):
     take_dir: StringProperty(name="Take", subtype="DIR_PATH", description="Take folder (with take.json)")
     openpose_dir: StringProperty(name="OpenPose JSON", subtype="DIR_PATH",
                                  description="Folder of OpenPose *_keypoints.json files to import instead of detecting")
+    imu_format: EnumProperty(name="IMU Format", items=(
+        ("generic_csv", "Generic CSV", "time_s,sensor,qw,qx,qy,qz,ax,ay,az (see the README)"),
+        ("movella_dot", "Movella DOT", "one DOT export per sensor (pick their folder)"),
+        ("mvnx", "Xsens MVNX", "one MVN .mvnx file"),
+        ("dip", "DIP-IMU", "one DIP-IMU .pkl file")))
+    imu_path: StringProperty(name="IMU Log", subtype="FILE_PATH",
+                             description="The log file, or for Movella DOT the folder of its CSV exports")
+    sensor_left_lower_arm: StringProperty(name="Left Forearm", description="Log sensor on the left forearm "
+                                          "(empty: recognised by name)")
+    sensor_right_lower_arm: StringProperty(name="Right Forearm", description="Log sensor on the right forearm")
+    sensor_left_lower_leg: StringProperty(name="Left Shin", description="Log sensor on the left shin")
+    sensor_right_lower_leg: StringProperty(name="Right Shin", description="Log sensor on the right shin")
+    imu_sensors: StringProperty(name="Sensors in the Log", description="What the last IMU import found")
     offset_auto: BoolProperty(name="Automatic Sync", default=True,
                               description="Estimate the IMU time offset from the jump at the start of the take")
     offset_s: FloatProperty(name="IMU Offset", unit="TIME_ABSOLUTE", description="IMU time minus video time (s)")

@@ -7,7 +7,7 @@ import pytest
 import bpy
 from conftest import ADDON_MODULE, REPO
 
-OPERATORS = ("add_template", "rig_template", "import_take", "detect_keypoints", "import_openpose",
+OPERATORS = ("add_template", "rig_template", "import_take", "detect_keypoints", "import_openpose", "import_imu",
              "set_pose_frame", "calibrate", "capture", "bake", "preview", "render_overlay")
 PANELS = ("template", "take", "calibrate", "capture", "bake", "preview")
 OUR_TYPES = tuple(f"HYBRIDCAP_OT_{o}" for o in OPERATORS) + tuple(f"HYBRIDCAP_PT_{p}" for p in PANELS)

@@ -38,6 +38,11 @@ def workflow(extension, take_dir, tmp_path_factory):
     rig = bpy.context.active_object
     steps["import_take"] = bpy.ops.hybridcap.import_take()
     steps["detect"] = bpy.ops.hybridcap.detect_keypoints()
+    # Switch the take to its Movella DOT logs, whose sensors are named by device id.
+    s.imu_format, s.imu_path = "movella_dot", str(take_dir / "movella_dot")
+    for n, site in enumerate(("left_lower_arm", "right_lower_arm", "left_lower_leg", "right_lower_leg")):
+        setattr(s, f"sensor_{site}", f"D4{n:010X}")
+    steps["import_imu"] = bpy.ops.hybridcap.import_imu()
     steps["calibrate"] = bpy.ops.hybridcap.calibrate()
     s.mode = "streaming"                      # half the time of offline; the same stages
     bpy.context.view_layer.objects.active = rig
@@ -67,10 +72,34 @@ def test_import_take_sets_up_camera_and_clip(workflow):
 
 
 @pytest.mark.blender
+def test_import_imu_wrote_the_dot_logs_into_take_json(workflow):
+    data = json.loads((workflow["take"] / "take.json").read_text())
+    assert data["imu"]["format"] == "movella_dot" and len(data["imu"]["files"]) == 4
+    assert all(f.startswith("movella_dot/") for f in data["imu"]["files"])
+    assert data["imu"]["sensors"]["D40000000002"] == "left_lower_leg"
+    assert "D40000000003" in workflow["settings"].imu_sensors
+
+
+@pytest.mark.blender
+def test_import_imu_refuses_a_wrong_sensor_name(workflow):
+    s = workflow["settings"]
+    before = (workflow["take"] / "take.json").read_text()
+    s.sensor_left_lower_arm = "LeftWristX"
+    try:
+        with pytest.raises(RuntimeError, match="names 'LeftWristX', which is not in the log"):
+            bpy.ops.hybridcap.import_imu()
+    finally:
+        s.sensor_left_lower_arm = "D40000000000"
+    assert (workflow["take"] / "take.json").read_text() == before        # nothing written
+
+
+@pytest.mark.blender
 def test_calibration_found_the_sync_and_residuals(workflow):
     s = workflow["settings"]
     gt = json.loads((workflow["take"] / "gt.json").read_text())
-    assert abs(s.offset_s - gt["imu_offset_s"]) < 1.0 / 30
+    # The take now uses its Movella DOT logs, whose clock starts at their first sample (0.25 s
+    # of the generic CSV's clock, IMU time = video time + 0.25 s): against the video, offset 0.
+    assert abs(s.offset_s - (gt["imu_offset_s"] - 0.25)) < 1.0 / 30
     assert len(s.residuals.split("; ")) == 4 and (workflow["take"] / "calibration.json").exists()
 
 
