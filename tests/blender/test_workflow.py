@@ -239,3 +239,18 @@ def test_background_job_reports_progress_and_cancels(extension):
     assert job.finished and isinstance(job.error, errors.Cancelled) and job.result is None
     ok = jobs.BackgroundJob(work, 3).start().wait(5)
     assert ok.result == "done" and ok.error is None and ok.fraction == 1.0
+
+
+@pytest.mark.blender
+def test_fbx_export_of_the_baked_rig(workflow, tmp_path):
+    import addon_utils
+    addon_utils.enable("io_scene_fbx", default_set=False)
+    rig = workflow["rig"]
+    for o in bpy.context.scene.objects:
+        o.select_set(o == rig)
+    bpy.context.view_layer.objects.active = rig
+    path = tmp_path / "take.fbx"
+    assert bpy.ops.export_scene.fbx(filepath=str(path), use_selection=True, object_types={"ARMATURE"},
+                                    bake_anim=True) == {"FINISHED"}
+    data = path.read_bytes()
+    assert len(data) > 50_000 and b"AnimationCurve" in data and b"left_wrist" in data
