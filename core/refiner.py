@@ -16,10 +16,12 @@ bounded by core.joint_limits, a root rotation (3 Euler angles relative to the
 network's root rotation) and the root position. Jacobians are analytic: a
 change of one angle turns everything below that joint about the angle's axis.
 
-Streaming: frame t is solved with t-1 and t-2 fixed (their accelerations use
-backward differences). Offline: sweeps over the sequence, each frame solved
-with its neighbours held (centred differences on both sides), so every
-problem stays one frame big and the cost linear in the sequence length.
+Accelerations are second differences over +-n frames (n = acc_span_s x fps,
+1/15 s by default; see Refiner.span). Streaming: frame t is solved with t-n
+and t-2n fixed (a backward difference for the acceleration at t-n). Offline:
+sweeps over the sequence, each frame solved with the others held (the three
+accelerations it enters), so every problem stays one frame big and the cost
+linear in the sequence length.
 """
 from __future__ import annotations
 
@@ -60,6 +62,7 @@ class RefinerConfig:
     workers: int = 1              # offline: processes, each solving one window of the sequence
     window_overlap: int = 30      # offline with workers: frames shared by neighbouring windows
     fps: float = 60.0
+    acc_span_s: float = 1.0 / 15  # E_acc compares accelerations over +-span (rounded to frames, >= 1)
 
 
 @dataclass
@@ -233,6 +236,16 @@ def one_blas_thread():
 
 
 class Refiner:
+    @property
+    def span(self) -> int:
+        """Step n of E_acc's second difference, [S(c+n) - 2 S(c) + S(c-n)] (fps/n)^2: the
+        acceleration over +-acc_span_s, as TransPose (and training/imu_synth.py) define
+        synthetic IMU accelerations. One-frame differences at 60 fps turn 1 mm of position
+        noise into 3.6 m/s^2 and disagree with such accelerations by ~20 m/s^2 on mocap; on
+        the synthetic test split they made the refiner worse than the network (170 vs 155 mm
+        on 3 sequences), step 4 better (113 mm). Set acc_span_s = 1/fps for one frame."""
+        return max(1, int(round(self.cfg.acc_span_s * self.cfg.fps)))
+
     def __init__(self, rest_joints: np.ndarray, markers: MarkerSet, observed: ImuSites, all_sites: ImuSites,
                  config: RefinerConfig = RefinerConfig()):
         self.rest = np.asarray(rest_joints, dtype=np.float64)
@@ -293,28 +306,43 @@ class Refiner:
 
     # --- streaming ---------------------------------------------------------------------
 
-    def solve_frame(self, params0: np.ndarray, root_init: np.ndarray, obs: FrameObservations,
-                    prev_sites: list[np.ndarray], prev_obs: FrameObservations | None = None) -> np.ndarray:
-        """Solve one frame -> (parameters, their Pose). prev_sites: site positions at t-1 and t-2 (already solved), whose
-        acceleration at t-1 is matched with the observations of t-1 (backward difference)."""
-        c = self.cfg
-        fps2 = c.fps ** 2
-        use_acc = len(prev_sites) == 2 and prev_obs is not None
-        sa = (np.sqrt(c.w_acc * prev_obs.site_trust)[:, None] / c.sigma_acc) if use_acc else None
+    def _window(self, c: int) -> dict[int, float]:
+        """Frame -> coefficient of the acceleration at frame c (times (fps/n)^2)."""
+        n = self.span
+        return {c + n: 1.0, c: -2.0, c - n: 1.0}
 
+    def _acc_terms(self, t: int, sites, observations, streaming: bool) -> list:
+        """E_acc windows frame t enters, as (coefficient on S_t, the rest of the window,
+        the observations of the window's centre). Streaming: only the window that ends at t."""
+        n, F = self.span, len(observations)
+        centres = [t - n] if streaming else [t - n, t, t + n]
+        terms = []
+        for c in centres:
+            if c - n < 0 or c + n >= F:
+                continue
+            w = self._window(c)
+            coef = w.get(t, 0.0)
+            if coef != 0.0:
+                terms.append((coef, sum(k * sites[i] for i, k in w.items() if i != t), observations[c]))
+        return terms
+
+    def _solve(self, params0: np.ndarray, root_init: np.ndarray, obs: FrameObservations, terms: list):
+        """One frame's least squares -> (parameters, their Pose); terms from _acc_terms."""
+        c = self.cfg
+        K = (c.fps / self.span) ** 2
+        scales = [np.sqrt(c.w_acc * o.site_trust)[:, None] / c.sigma_acc for _, _, o in terms]
         pose_at = _PoseCache(self.rest, root_init)
 
         def fun(p):
             res, _, S, _ = self._frame_terms(pose_at(p), obs, False)
-            if use_acc:
-                acc = (S - 2 * prev_sites[0] + prev_sites[1]) * fps2
-                res.append(((acc - prev_obs.site_acc) * sa).ravel())
+            for (coef, other, o), sc in zip(terms, scales):
+                res.append((((coef * S + other) * K - o.site_acc) * sc).ravel())
             return np.concatenate(res)
 
         def jac(p):
             _, rows, _, dS = self._frame_terms(pose_at(p), obs, True)
-            if use_acc:
-                rows.append((dS * fps2 * sa[..., None]).reshape(-1, NP))
+            for (coef, _, _), sc in zip(terms, scales):
+                rows.append((dS * coef * K * sc[..., None]).reshape(-1, NP))
             return np.concatenate(rows)
 
         x = self._minimise(fun, jac, params0)
@@ -334,8 +362,8 @@ class Refiner:
         sites: list[np.ndarray] = []
         for t in range(F):
             p0 = self.initial_params(init_local[t], init_root[t])
-            _, pose = self.solve_frame(p0, init_local[t, 0], observations[t],
-                                       sites[-2:][::-1] if len(sites) >= 2 else [], observations[t - 1] if t else None)
+            _, pose = self._solve(p0, init_local[t, 0], observations[t],
+                                  self._acc_terms(t, sites, observations, streaming=True))
             local[t] = pose.local
             root[t] = pose.J[0]
             sites.append(self._site_positions(pose))
@@ -406,36 +434,8 @@ class Refiner:
         return np.stack([pose.local for pose in poses]), np.stack([pose.J[0] for pose in poses])
 
     def _solve_centred(self, t, params, roots, sites, observations):
-        c = self.cfg
-        F, fps2 = len(observations), c.fps ** 2
-        obs = observations[t]
-        # Acceleration residuals this frame's sites enter, as (coefficient on P_t, the rest, frame).
-        terms = []
-        if 0 < t < F - 1:
-            terms.append((-2.0, sites[t - 1] + sites[t + 1], t))
-        if t >= 2:
-            terms.append((1.0, sites[t - 2] - 2 * sites[t - 1], t - 1))
-        if t + 2 < F:
-            terms.append((1.0, sites[t + 2] - 2 * sites[t + 1], t + 1))
-        scales = [np.sqrt(c.w_acc * observations[k].site_trust)[:, None] / c.sigma_acc for _, _, k in terms]
-
-        pose_at = _PoseCache(self.rest, roots[t])
-
-        def fun(p):
-            res, _, S, _ = self._frame_terms(pose_at(p), obs, False)
-            for (coef, other, k), sc in zip(terms, scales):
-                res.append((((coef * S + other) * fps2 - observations[k].site_acc) * sc).ravel())
-            return np.concatenate(res)
-
-        def jac(p):
-            _, rows, _, dS = self._frame_terms(pose_at(p), obs, True)
-            if terms:
-                for (coef, _, _), sc in zip(terms, scales):
-                    rows.append((dS * coef * fps2 * sc[..., None]).reshape(-1, NP))
-            return np.concatenate(rows)
-
-        x = self._minimise(fun, jac, params[t])
-        return x, pose_at(x)
+        return self._solve(params[t], roots[t], observations[t],
+                           self._acc_terms(t, sites, observations, streaming=False))
 
     # --- the solver --------------------------------------------------------------------
 
