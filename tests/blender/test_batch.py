@@ -20,14 +20,26 @@ def _batch(extension):
 
 @pytest.mark.blender
 def test_batch_writes_a_blend_that_reopens_with_the_action(extension, tmp_path, capsys):
+    from core.template import load_template
+    from test_rig_fit import _scan_of
     take = tmp_path / "take_07"
     shutil.copytree(SAMPLE, take)
+    scan, _ = _scan_of(load_template(), scale=1.03, legs=1.05, shift=(0.0, 0.0, 0.0))
+    obj = tmp_path / "performer.obj"                  # a "scanned" performer (Y-up OBJ, metres)
+    with open(obj, "w") as fh:
+        fh.writelines(f"v {x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in scan)
+        fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in load_template().faces)
     out = tmp_path / "shots" / "take_07.blend"
     rc = _batch(extension).main(["capture", str(take), "--out", str(out), "--mode", "streaming",
-                                 "--frame-start", "101", "--motion", str(tmp_path / "m.npz")])
+                                 "--frame-start", "101", "--motion", str(tmp_path / "m.npz"),
+                                 "--template", str(obj)])
     printed = capsys.readouterr().out
     assert rc == 0, printed
-    assert "action 'take_07'" in printed and "frames 101-442" in printed
+    assert "action 'take_07'" in printed and "frames 101-442" in printed and "fitted: height scale" in printed
+    from core.motion import load_motion
+    motion = load_motion(tmp_path / "m.npz")                         # captured on the performer's skeleton
+    assert abs(motion.rest_joints[15, 1] - motion.rest_joints[7, 1]) > 1.04 * abs(
+        load_template().rest_joints[15, 1] - load_template().rest_joints[7, 1])
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.wm.open_mainfile(filepath=str(out))
     action = bpy.data.actions["take_07"]
@@ -37,6 +49,8 @@ def test_batch_writes_a_blend_that_reopens_with_the_action(extension, tmp_path, 
     assert bag.fcurves[0].keyframe_points[0].co[0] == 101.0
     rig = next(o for o in bpy.data.objects if o.type == "ARMATURE")
     assert rig.animation_data.nla_tracks[0].strips[0].action == action
+    body = next(o for o in bpy.data.objects if o.type == "MESH")
+    assert body.find_armature() == rig and body.name.startswith("performer")
     assert bpy.context.scene.camera.data.background_images[0].clip is not None
     # Refuses to overwrite without --force.
     rc = _batch(extension).main(["capture", str(take), "--out", str(out)])
