@@ -192,12 +192,18 @@ def evaluate(rows, nets, sources, mode: str) -> dict:
     per_row = {r.label: [] for r in rows}
     for inputs in sources:
         first = inputs.get("first", 0)
+        done = {}                                     # rows that are the same computation run once
         for r in rows:
             if r.network is not None and r.network not in nets:
                 continue
-            try:
-                pred = run_row(r, nets, inputs["x_for"], inputs, mode)
-            except KeyError:                          # e.g. 12 IMUs on a 4-sensor take
+            key = (r.network, r.refine)
+            if key not in done:
+                try:
+                    done[key] = run_row(r, nets, inputs["x_for"], inputs, mode)
+                except KeyError:                      # e.g. 12 IMUs on a 4-sensor take
+                    done[key] = None
+            pred = done[key]
+            if pred is None:
                 continue
             n = min(len(pred), len(inputs["gt"]))
             per_row[r.label].append(scores(pred[first:n], inputs["gt"][first:n], inputs["confidence"][first:n],
