@@ -23,7 +23,7 @@ def test_eval_tables_on_a_tiny_split(template, tmp_path, rng):
     assert "missing (rows left out): imu12, imu2, imu_only, no_bone_lengths, no_skip, rgb_only" in text
     assert "| HybridCap network (4 IMUs + RGB) |" in text and "| w/o inference module (optimisation only) |" in text
     assert "| RGB only (network) |" not in text
-    assert "the 4-IMU hybrid beats RGB only: not measured" in text
+    assert "the 4-IMU hybrid beats RGB only: not measured here" in text
     res = json.loads((out / "evaluation.json").read_text())["synthetic"]
     full, net = res["HybridCap (network + optimisation)"], res["HybridCap network (4 IMUs + RGB)"]
     # (random poses, so the numbers are poor; the shapes and bookkeeping are what is checked here)
@@ -39,4 +39,4 @@ def test_orderings_say_whether_each_holds():
     lines = "\n".join(eval_tables.orderings(res))
     assert "beats RGB only: holds (80.0 vs 120.0" in lines
     assert "beats 4 IMUs only: does NOT hold (80.0 vs 79.0" in lines
-    assert "12 IMUs beat 4: not measured" in lines
+    assert "12 IMUs beat 4: not measured here" in lines

@@ -244,7 +244,7 @@ def orderings(results: dict) -> list[str]:
     for text, better, worse in checks:
         a, b = mp(better), mp(worse)
         if a is None or b is None:
-            out.append(f"- {text}: not measured (a network is missing)")
+            out.append(f"- {text}: not measured here (a network, or the IMUs it needs, is missing)")
         else:
             out.append(f"- {text}: {'holds' if a < b else 'does NOT hold'} ({a:.1f} vs {b:.1f} mm MPJPE)")
     return out
