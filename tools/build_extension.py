@@ -88,7 +88,7 @@ def platform_of(wheel: str) -> str | None:
 def stage(dest: Path, wheels: list[Path], platforms: list[str]) -> Path:
     """A copy of the extension with the wheels under wheels/ and listed in its manifest."""
     ignore = shutil.ignore_patterns(".git", ".venv", "training", "tests", "tools", "benchmarks", "docs",
-                                    "datasets", "runs", "build", "dist", "samples", "demo_output",
+                                    "datasets", "runs", "build", "dist", "samples", "takes", "demo_output",
                                     "__pycache__", "*.zip", ".pytest_cache", ".hypothesis", "*.egg-info")
     shutil.copytree(REPO, dest, ignore=ignore)
     (dest / "wheels").mkdir()

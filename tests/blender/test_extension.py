@@ -74,7 +74,7 @@ def test_build_zip_leaves_out_development_files(tmp_path):
     for required in ("blender_manifest.toml", "__init__.py", "LICENSE", "core/template.py",
                      "core/data/template_smpl24.npz", "core/data/NOTICE.md", "hybridcap_addon/__init__.py"):
         assert required in names, required
-    for excluded in ("training/", "tests/", ".ci/", "tools/", "benchmarks/", ".venv/", "requirements/",
+    for excluded in ("training/", "tests/", ".ci/", "tools/", "benchmarks/", ".venv/", "requirements/", "samples/", "takes/",
                      "__pycache__/", ".git/"):
         assert not any(n.startswith(excluded) or f"/{excluded}" in n for n in names), excluded
     assert Path(zips[0]).stat().st_size < 5_000_000

@@ -178,15 +178,20 @@ def test_rendered_overlay_puts_the_skeleton_on_the_keypoints(workflow, template)
     assert rgb.reshape(-1, 3).std(0).mean() > 0.05
 
 
-@pytest.mark.blender
-def test_bvh_export_round_trip(workflow, tmp_path):
+def _exporting(addon, rig):
+    """Blender's exporter add-on enabled and only the rig selected and active."""
     import addon_utils
-    from core.motion_io.bvh import read_bvh_motion
-    addon_utils.enable("io_anim_bvh", default_set=False)
-    rig = workflow["rig"]
+    addon_utils.enable(addon, default_set=False)
     for o in bpy.context.scene.objects:
         o.select_set(o == rig)
     bpy.context.view_layer.objects.active = rig
+    return rig
+
+
+@pytest.mark.blender
+def test_bvh_export_round_trip(workflow, tmp_path):
+    from core.motion_io.bvh import read_bvh_motion
+    rig = _exporting("io_anim_bvh", workflow["rig"])
     path = tmp_path / "take.bvh"
     scene = bpy.context.scene
     assert bpy.ops.export_anim.bvh(filepath=str(path), frame_start=scene.frame_start,
@@ -199,17 +204,6 @@ def test_bvh_export_round_trip(workflow, tmp_path):
         heads = np.array([np.array(rig.matrix_world @ rig.pose.bones[n].head) for n in JOINT_NAMES])
         # Blender writes its Z-up world as is; the reader's positions are the file's axes.
         np.testing.assert_allclose(src.positions[i, idx], heads, atol=2e-3)
-
-
-@pytest.mark.blender
-def test_operator_errors_name_the_problem(extension, empty_scene, tmp_path):
-    s = bpy.context.scene.hybridcap
-    s.take_dir = str(tmp_path)
-    with pytest.raises(RuntimeError, match="no take.json"):
-        bpy.ops.hybridcap.import_take()
-    s.take_dir = ""
-    with pytest.raises(RuntimeError, match="choose a take folder"):
-        bpy.ops.hybridcap.capture()
 
 
 @pytest.mark.blender
@@ -243,14 +237,21 @@ def test_background_job_reports_progress_and_cancels(extension):
 
 @pytest.mark.blender
 def test_fbx_export_of_the_baked_rig(workflow, tmp_path):
-    import addon_utils
-    addon_utils.enable("io_scene_fbx", default_set=False)
-    rig = workflow["rig"]
-    for o in bpy.context.scene.objects:
-        o.select_set(o == rig)
-    bpy.context.view_layer.objects.active = rig
+    _exporting("io_scene_fbx", workflow["rig"])
     path = tmp_path / "take.fbx"
     assert bpy.ops.export_scene.fbx(filepath=str(path), use_selection=True, object_types={"ARMATURE"},
                                     bake_anim=True) == {"FINISHED"}
     data = path.read_bytes()
     assert len(data) > 50_000 and b"AnimationCurve" in data and b"left_wrist" in data
+
+
+# Last: it empties the scene the workflow tests above look at.
+@pytest.mark.blender
+def test_operator_errors_name_the_problem(extension, empty_scene, tmp_path):
+    s = bpy.context.scene.hybridcap
+    s.take_dir = str(tmp_path)
+    with pytest.raises(RuntimeError, match="no take.json"):
+        bpy.ops.hybridcap.import_take()
+    s.take_dir = ""
+    with pytest.raises(RuntimeError, match="choose a take folder"):
+        bpy.ops.hybridcap.capture()
