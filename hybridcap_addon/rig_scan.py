@@ -15,7 +15,7 @@ import bpy
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.frames import points_yup_to_zup, points_zup_to_yup
+from ..core.frames import points_zup_to_yup
 from ..core.rig_fit import fit_template
 from ..core.skeleton import JOINT_NAMES
 from ..core.template import Template, load_template
@@ -96,11 +96,11 @@ def rig_mesh(context, mesh_obj, weights="TRANSFER", name=None) -> RigScanResult:
         bpy.ops.object.parent_set(type="ARMATURE_AUTO")
         unweighted = _unweighted(mesh_obj)
         if len(unweighted):
-            _write_groups(mesh_obj, body.weights, unweighted)
+            template_rig.write_vertex_groups(mesh_obj, body.weights, unweighted, 1e-4, 4)
             report.append(f"automatic weights left {len(unweighted)} vertices unweighted (loose islands): "
                           "gave them the transferred weights")
     else:
-        _write_groups(mesh_obj, body.weights, np.arange(len(V_zup)))
+        template_rig.write_vertex_groups(mesh_obj, body.weights, None, 1e-4, 4)
         mesh_obj.parent = rig
         mesh_obj.matrix_world = world
         if not any(m.type == "ARMATURE" and m.object == rig for m in mesh_obj.modifiers):
@@ -109,18 +109,6 @@ def rig_mesh(context, mesh_obj, weights="TRANSFER", name=None) -> RigScanResult:
     if len(left):
         report.append(f"{len(left)} vertices have no weight")
     return RigScanResult(rig, mesh_obj, body, report)
-
-
-def _write_groups(mesh_obj, weights, vertices):
-    groups = {n: mesh_obj.vertex_groups.get(n) or mesh_obj.vertex_groups.new(name=n) for n in JOINT_NAMES}
-    for j, joint in enumerate(JOINT_NAMES):
-        w = weights[vertices, j]
-        keep = w > 1e-4
-        # group.add takes one weight per call: batch the vertices that share a rounded weight.
-        values = np.round(w[keep], 4)
-        ids = vertices[keep]
-        for value in np.unique(values):
-            groups[joint].add(ids[values == value].tolist(), float(value), "REPLACE")
 
 
 def _unweighted(mesh_obj) -> np.ndarray:

@@ -51,14 +51,25 @@ def create_skinned_mesh(context, template, armature_obj, name="HybridCap Body"):
     obj = bpy.data.objects.new(name, mesh)
     context.collection.objects.link(obj)
     obj.parent = armature_obj
-    for j, joint in enumerate(JOINT_NAMES):
-        group = obj.vertex_groups.new(name=joint)
-        weights = template.weights[:, j]
-        for v in np.flatnonzero(weights > 0.0):
-            group.add([int(v)], float(weights[v]), "REPLACE")
+    write_vertex_groups(obj, template.weights)
     mod = obj.modifiers.new("Armature", "ARMATURE")
     mod.object = armature_obj
     return obj
+
+
+def write_vertex_groups(mesh_obj, weights, vertices=None, min_weight=0.0, decimals=None):
+    """One vertex group per joint (made if missing) from (V, 24) weights, for the rows
+    `vertices` (default all); weights <= min_weight are left out, optionally rounded.
+    group.add takes one weight per call, so vertices sharing a weight go in one call."""
+    vertices = np.arange(len(weights)) if vertices is None else np.asarray(vertices)
+    for j, joint in enumerate(JOINT_NAMES):
+        group = mesh_obj.vertex_groups.get(joint) or mesh_obj.vertex_groups.new(name=joint)
+        w = weights[vertices, j]
+        keep = w > min_weight
+        values = w[keep] if decimals is None else np.round(w[keep], decimals)
+        ids = vertices[keep]
+        for value in np.unique(values):
+            group.add(ids[values == value].tolist(), float(value), "REPLACE")
 
 
 def apply_pose(armature_obj, local_rots, trans):
