@@ -66,6 +66,13 @@ class Extrinsics:
         return -self.R.T @ self.t
 
 
+def level_camera(height: float) -> Extrinsics:
+    """A level camera at (0, height, 0) of the Y-up world looking along -Z (OpenCV axes:
+    x right, y down), as the Blender shot places it: world = diag(1, -1, -1) camera."""
+    R = np.diag([1.0, -1.0, -1.0])
+    return Extrinsics(R, -R @ np.array([0.0, height, 0.0]))
+
+
 def project(points_cam: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame points (..., 3) -> pixels (..., 2) and depth (...).
 

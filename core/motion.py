@@ -107,9 +107,7 @@ def standing_camera(motion: Motion):
     world's vertical axis, lifted so the lowest foot point of the take is at y = 0.
 
     One camera cannot see the floor's tilt, so the camera is taken as level."""
-    from .camera import Extrinsics
-    R = np.diag([1.0, -1.0, -1.0])                    # OpenCV camera axes -> Y-up world, looking down -Z
+    from .camera import level_camera
     feet = [JOINT_NAMES.index(n) for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
-    lowest = float(np.min((motion.joints[:, feet] @ R)[..., 1]))   # world y with the camera at the origin
-    centre = np.array([0.0, -lowest, 0.0])
-    return Extrinsics(R, -R @ centre)
+    lowest = float(np.min(level_camera(0.0).to_world(motion.joints[:, feet])[..., 1]))   # camera at y = 0
+    return level_camera(-lowest)

@@ -7,7 +7,6 @@ when called from a script (execute)."""
 from pathlib import Path
 
 import bpy
-import numpy as np
 from bpy.props import EnumProperty
 
 from ..core.errors import Cancelled, HybridCapError
@@ -154,7 +153,7 @@ class HYBRIDCAP_OT_import_take(_Guarded, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def run(self, context):
-        from ..core.camera import Extrinsics
+        from ..core.camera import level_camera
         from ..core.video import probe
         from . import shot
         take = _load_take(context)
@@ -163,9 +162,7 @@ class HYBRIDCAP_OT_import_take(_Guarded, bpy.types.Operator):
         info = probe(take.video)
         intr = take.intrinsics(info.width, info.height)
         # Until a capture puts the performer on the floor, the camera stands level at 1 m.
-        R = np.diag([1.0, -1.0, -1.0])
-        level = Extrinsics(R, -R @ np.array([0.0, 1.0, 0.0]))
-        cam, clip = shot.place_camera(context, intr, level, info.frame_count, info.fps, take.video)
+        cam, clip = shot.place_camera(context, intr, level_camera(1.0), info.frame_count, info.fps, take.video)
         s = _settings(context)
         calib = take.calibration
         s.apose_frame = int(calib.get("apose_frame", s.apose_frame))

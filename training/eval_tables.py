@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.camera import Intrinsics, canonicalize
+from core.camera import Intrinsics, canonicalize, level_camera
 from core.capture import network_root, refine_motion
 from core.features import assemble
 from core.imu_sites import SITE_NAMES, subset
@@ -32,7 +32,6 @@ from core.markers import MARKER_SETS
 from core.metrics import summary
 from core.network import HybridCapNetwork
 from core.refiner import RefinerConfig
-from core.rotations import axis_angle_to_matrix
 from core.skeleton import JOINT_INDEX, NUM_JOINTS
 
 from .dataset import ScaledBody, iter_sequences
@@ -42,10 +41,9 @@ LIMBS = [JOINT_INDEX[n] for n in ("left_elbow", "right_elbow", "left_wrist", "ri
                                   "left_foot", "right_foot")]
 TORSO = [j for j in range(NUM_JOINTS) if j not in LIMBS]
 # Joints with a BlazePose keypoint of their own: "occluded" where that keypoint's confidence < 0.5.
-JOINT_KEYPOINT = {j: j_name for j_name, j in (
-    (n, JOINT_INDEX[n]) for n in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist",
-                                  "right_wrist", "left_hip", "right_hip", "left_knee", "right_knee",
-                                  "left_ankle", "right_ankle"))}
+JOINT_KEYPOINT = {JOINT_INDEX[n]: n for n in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+                                              "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
+                                              "right_knee", "left_ankle", "right_ankle")}
 
 
 @dataclass(frozen=True)
@@ -74,14 +72,10 @@ ROWS = (
 METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "pck_0.2", "accel_err", "jitter", "limbs_mm", "torso_mm", "occluded_mm")
 
 
-def num_imus_of(net: HybridCapNetwork) -> int:
-    return net.num_imus
-
-
 def tpose_output(n_frames: int, rest: np.ndarray) -> dict:
     """A 'network output' standing in the T-pose facing the camera (the optimisation-only start)."""
     local = np.tile(np.eye(3), (n_frames, NUM_JOINTS, 1, 1))
-    local[:, 0] = np.diag([1.0, -1.0, -1.0])           # upright in OpenCV camera axes, facing the camera
+    local[:, 0] = level_camera(0.0).R                  # upright before a level camera, facing it
     G, J = forward_kinematics(local, rest - rest[0])
     return {"local": local, "global": G, "refined": J, "root": np.tile([0.0, 0.0, 4.0], (n_frames, 1))}
 
@@ -254,9 +248,9 @@ def plot(results: dict, path: Path, title: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    labels = [r.label for r in ROWS if r.label in results and r.table != "ablation" or
-              (r.table == "ablation" and r.label in results and r.label != "full")]
-    labels = list(dict.fromkeys(labels))
+    # Every measured row once; the ablation's "full" repeats the comparison's last row.
+    labels = list(dict.fromkeys(r.label for r in ROWS if r.label in results
+                                and not (r.table == "ablation" and r.label == "full")))
     fig, ax = plt.subplots(figsize=(9, 0.4 * len(labels) + 1.2))
     vals = [results[l]["mpjpe_mm"] for l in labels]
     ax.barh(range(len(labels)), vals, color="#4477aa")
