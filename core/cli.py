@@ -60,8 +60,8 @@ def _cmd_demo(args) -> int:
     blend, overlay, motion = out / "demo.blend", out / "overlay.mp4", out / "motion.npz"
     print(f"hybridcap demo: capturing {DEMO_TAKE.name} ({DEMO_TAKE})")
     start = time.perf_counter()
-    rc = _headless(["capture", str(take), "--out", str(blend), "--force", "--motion", str(motion), "--name", DEMO_TAKE.name,
-                    "--overlay", str(overlay), "--overlay-percent", str(args.overlay_percent)])
+    rc = _headless(["capture", str(take), "--out", str(blend), "--force", "--motion", str(motion),
+                    "--name", DEMO_TAKE.name, "--overlay", str(overlay), "--overlay-percent", str(args.overlay_percent)])
     if rc != 0:
         return rc
     gt = load_motion(take / "gt.npz")

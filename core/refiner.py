@@ -376,9 +376,9 @@ class Refiner:
     def run_offline(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations],
                     progress=None):
         """A streaming pass, then sweeps over the sequence: every frame solved again with
-        both neighbours held at the current estimate (centred differences for the
-        accelerations at t-1, t and t+1). Each problem stays one frame big, so the cost
-        is linear in the sequence length."""
+        the others held at the current estimate (the accelerations at t-n, t and t+n it
+        enters). Each problem stays one frame big, so the cost is linear in the sequence
+        length."""
         import multiprocessing
         c = self.cfg
         F = len(observations)
