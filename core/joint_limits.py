@@ -5,8 +5,15 @@ performer's left, Y up, Z forward), in each joint's order from
 core.skeleton.EULER_ORDER, so for example a positive X angle bends the spine
 forward and a negative one swings the thigh forward. Ranges follow common
 biomechanics tables, widened a little for dance (a dancer's hip and spine go
-further than a clinic's), and keep the order's middle angle inside +-85
-degrees, away from gimbal lock. Right-side joints mirror the left (Y and Z
+further than a clinic's), and then to hold what the training motions do on
+this template: the retarget (core.retarget) sets a standing CMU performer's
+spine3 at about -44 degrees X, spine1 at -35 and the collars at +30 X / -31 Y
+(the template's rest pose is not anatomical neutral), so every range covers
+the CMU ASF train split's 0.5-99.5 percentiles with 5-10 degrees to spare
+(tests/test_refiner.py checks the shipped demo take's truth lies inside).
+Limits the truth exceeds make the refiner bend the nearest free joint instead:
+the spine3 and spine1 clamps leaned every torso towards the camera (issue 13).
+Each order's middle angle stays inside +-85 degrees, away from gimbal lock. Right-side joints mirror the left (Y and Z
 ranges flip sign).
 """
 from __future__ import annotations
@@ -17,20 +24,20 @@ from .skeleton import JOINT_NAMES
 
 # joint: ((x_min, x_max), (y_min, y_max), (z_min, z_max)) for the left side / midline
 _LEFT_AND_MIDLINE = {
-    "spine1": ((-30, 60), (-35, 35), (-30, 30)),
+    "spine1": ((-75, 60), (-35, 35), (-30, 30)),
     "spine2": ((-30, 45), (-35, 35), (-30, 30)),
-    "spine3": ((-25, 45), (-35, 35), (-25, 25)),
+    "spine3": ((-60, 45), (-35, 35), (-25, 25)),
     "neck": ((-50, 60), (-70, 70), (-45, 45)),
     "head": ((-45, 45), (-60, 60), (-35, 35)),
     "left_hip": ((-135, 35), (-50, 50), (-35, 85)),        # X: -flexion (leg forward); Z: +abduction
-    "left_knee": ((-5, 155), (-25, 25), (-10, 10)),        # X: +flexion (shank back)
-    "left_ankle": ((-35, 55), (-30, 30), (-30, 30)),       # X: +plantarflexion (toes down)
-    "left_foot": ((-45, 45), (-10, 10), (-10, 10)),
-    "left_collar": ((-20, 20), (-25, 25), (-20, 35)),      # Z: +elevation (shrug)
-    "left_shoulder": ((-85, 85), (-135, 60), (-100, 120)), # X: twist; Y: -forward flexion; Z: +raise
+    "left_knee": ((-10, 155), (-25, 25), (-10, 10)),        # X: +flexion (shank back)
+    "left_ankle": ((-70, 60), (-45, 55), (-30, 30)),       # X: +plantarflexion (toes down)
+    "left_foot": ((-60, 60), (-25, 25), (-10, 15)),
+    "left_collar": ((-20, 45), (-45, 25), (-20, 35)),      # Z: +elevation (shrug)
+    "left_shoulder": ((-85, 85), (-140, 70), (-140, 125)), # X: twist; Y: -forward flexion; Z: +raise
     "left_elbow": ((-90, 90), (-155, 5), (-30, 30)),       # Y: -flexion (forearm forward)
-    "left_wrist": ((-70, 70), (-85, 85), (-45, 45)),
-    "left_hand": ((-25, 25), (-25, 25), (-25, 25)),
+    "left_wrist": ((-105, 70), (-85, 85), (-45, 45)),
+    "left_hand": ((-45, 55), (-95, 95), (-45, 55)),
 }
 
 

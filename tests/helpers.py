@@ -326,12 +326,12 @@ def jump_take(template, offset, fps=30.0, imu_rate=100.0, seconds=6.0, noise=0.0
     return kp, streams
 
 
-def upright_take(folder, template, seed=0, noise_px=1.0):
+def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False):
     """The demo take's dance with the torso held upright (spine, neck, head and the pelvis's
     tilt straightened; the pelvis keeps its heading and path) before a level camera:
     projected keypoints, 4 IMUs at 60 Hz from the same motion, and the true calibration
-    written as calibration.json. Returns the camera-frame joints per frame and the first
-    frame of the dance."""
+    written as calibration.json. Returns the camera-frame joints per frame (the Motion with
+    return_motion) and the first frame of the dance."""
     import json
     from pathlib import Path
 
@@ -379,4 +379,4 @@ def upright_take(folder, template, seed=0, noise_px=1.0):
                         "tpose_frame": spec["calibration"]["tpose_frame"], "pitch_deg": 0.0},
         "camera": spec["camera"]}, indent=2))
     Calibration(R_i2c, dict(zip(sites.names, R_s2b))).save(folder / "calibration.json")
-    return J, int(gt.meta.get("first_clip_frame", 0))
+    return (motion if return_motion else J), int(gt.meta.get("first_clip_frame", 0))

@@ -10,7 +10,7 @@ from core.kinematics import forward_kinematics
 from core.metrics import mpjpe
 from core.refiner import FrameObservations, Refiner, RefinerConfig
 from core.rotations import angle_between, axis_angle_to_matrix, matrix_to_euler_per_joint
-from core.skeleton import EULER_ORDER, JOINT_INDEX
+from core.skeleton import EULER_ORDER, JOINT_INDEX, JOINT_NAMES
 from training.imu_synth import synthesize_acceleration
 
 
@@ -157,3 +157,39 @@ def test_offline_windows_in_worker_processes_are_as_accurate_as_one_serial_solve
     assert J1.shape == J2.shape
     assert abs(mpjpe(J2, s["J"]) - mpjpe(J1, s["J"])) < 3.0      # mm
     assert mpjpe(J2, s["J"]) < mpjpe(s["Jn"], s["J"])
+
+
+def test_the_demo_truth_lies_inside_the_joint_limits():
+    """The limits hold the template's own angles for a performer (the retarget's spine and
+    collar offsets included): clamping the truth bends the nearest free joint instead, which
+    leaned every captured torso towards the camera (issue 13)."""
+    from pathlib import Path
+
+    from core.joint_limits import clip_to_limits
+    from core.motion import load_motion
+    gt = load_motion(Path(__file__).resolve().parents[1] / "samples" / "demo_take" / "gt.npz")
+    angles = np.stack([matrix_to_euler_per_joint(L[1:], EULER_ORDER[1:]) for L in gt.local_rots])
+    moved = np.degrees(np.abs(clip_to_limits(angles) - angles))
+    body = [j - 1 for j in range(1, 24) if not JOINT_NAMES[j].endswith(("_wrist", "_hand"))]
+    assert (moved[:, body] > 1.0).mean() < 0.002, (moved[:, body] > 1.0).mean(0)
+
+
+def test_a_refiner_started_at_the_truth_stays_there(template, tmp_path):
+    """Exact keypoints, IMU orientations and calibration, the network's output replaced by the
+    truth: the refiner moves the joints by millimetres and leaves the torso upright."""
+    from dataclasses import replace
+
+    from core.capture import load_inputs, run_refiner
+    from core.network import NetworkOutput
+    from core.take import load_take
+    from helpers import upright_take
+    motion, first = upright_take(tmp_path / "take", template, return_motion=True)
+    inputs = load_inputs(load_take(tmp_path / "take"))
+    G, J = motion.forward()
+    net = NetworkOutput(J - J[:, :1], motion.local_rots, G, J - J[:, :1], J[:, 0])
+    local, root = run_refiner(net, J[:, 0].copy(), inputs, RefinerConfig(fps=inputs.fps), "streaming")
+    G2, J2 = forward_kinematics(local, template.rest_joints, root - template.rest_joints[0])
+    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
+    lean_mm = 1000 * ((J2[first:, neck] - J2[first:, pelvis]) - (J[first:, neck] - J[first:, pelvis]))[:, 2].mean()
+    assert abs(lean_mm) < 3.0, lean_mm
+    assert mpjpe(J2[first:], J[first:]) < 5.0           # mm, root-aligned
