@@ -80,7 +80,7 @@ def main(argv=None) -> int:
         out = run_network(net, inputs, mode)
         t_net = time.perf_counter() - t0
         t1 = time.perf_counter()
-        run_refiner(out, solve_pelvis(out, inputs), inputs, config, mode)
+        run_refiner(out, solve_pelvis(out, inputs, mode), inputs, config, mode)
         return t_net, time.perf_counter() - t1
 
     t_net, t_ref = run(args.frames, True)

@@ -29,7 +29,8 @@ from .markers import MARKER_SETS
 from .motion import Motion
 from .network import NETWORK_PATH, HybridCapNetwork, NetworkOutput
 from .refiner import FrameObservations, Refiner, RefinerConfig
-from .root_solve import solve_root
+from .root_solve import root_normal_equations
+from .root_track import track_root
 from .take import TAKE_FILE, Take
 from .take_calibration import calibrate_take, take_keypoints
 from .template import load_template
@@ -180,18 +181,21 @@ def network_accelerations(G: np.ndarray, J: np.ndarray, sites, fps: float, n: in
     return padded_second_difference(attached_points(G, J, sites.bones, sites.offsets), fps, n)
 
 
-def network_root(out: NetworkOutput, canonical: np.ndarray, confidence: np.ndarray, body,
-                 marker_set: str = NETWORK_MARKER_SET) -> np.ndarray:
-    """The pelvis in the camera frame, (F, 3), solved in closed form from the keypoints (in
-    `marker_set`'s layout) and the network's pose; the network's own root tracker only where
-    too few keypoints are seen."""
+def network_root(out: NetworkOutput, canonical: np.ndarray, confidence: np.ndarray, body, fps: float,
+                 mode: str = "offline", marker_set: str = NETWORK_MARKER_SET) -> np.ndarray:
+    """The pelvis in the camera frame, (F, 3), from the keypoints (in `marker_set`'s layout)
+    and the network's pose: each frame's closed-form solve fused over the take
+    (core.root_track; streaming: from past frames only). Starts where the network's own
+    root tracker puts the first frame."""
     markers_rel = body.marker_set(marker_set).positions(out.global_rots, out.fk_joints)
-    return solve_root(markers_rel, canonical, confidence, fallback=out.root)
+    H, g = root_normal_equations(markers_rel, canonical, confidence)
+    return track_root(H, g, fps, mode, start=out.root[0] if len(out.root) else None)
 
 
-def solve_pelvis(out: NetworkOutput, inputs: TakeInputs) -> np.ndarray:
+def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") -> np.ndarray:
     """Stage 3: network_root on a take's inputs."""
-    return network_root(out, inputs.canonical, inputs.confidence, inputs.body, inputs.keypoints.marker_set)
+    return network_root(out, inputs.canonical, inputs.confidence, inputs.body, inputs.fps, mode,
+                        inputs.keypoints.marker_set)
 
 
 def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray,
@@ -249,7 +253,7 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     out = run_network(net, inputs, mode)
     seconds["network"] = time.perf_counter() - t1
     rest = inputs.body.rest_joints
-    root = solve_pelvis(out, inputs)
+    root = solve_pelvis(out, inputs, mode)
     local = out.local
     net_motion = Motion(local, root - rest[0], inputs.fps, rest, "camera", {"stage": "network"})
     if refine:

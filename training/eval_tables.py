@@ -89,7 +89,7 @@ def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
     else:
         net = nets[row.network]
         out, _ = net.run(x_for(net.num_imus), body.rest_joints)
-    root = network_root(out, inputs["canonical"], inputs["confidence"], body)
+    root = network_root(out, inputs["canonical"], inputs["confidence"], body, fps, mode)
     if row.refine is None:
         return out.fk_joints + root[:, None]
     sites = subset(str(nets[row.network].num_imus)) if row.network and nets[row.network].num_imus else ()
