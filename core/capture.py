@@ -120,6 +120,22 @@ def _pad(kp: Keypoints, n: int) -> tuple[Keypoints, int]:
     return Keypoints(kp.marker_set, px, conf, kp.width, kp.height, kp.fps, kp.source), missing
 
 
+def performer_body(take: Take, body=None) -> tuple[object, str]:
+    """The body the capture solves with, and a note saying where its size came from: `body`
+    (a rigged scan) as given; else the template, scaled to take.json's performer.height_m
+    where given. Without either, the template's own height: one camera and four limb IMUs
+    give no reliable metric size (the depth, and with it the root, scales with the body)."""
+    if body is not None:
+        return body, ""
+    template = load_template()
+    height = take.performer.get("height_m")
+    if height is None:
+        return template, (f"performer height not given: solved as the template's {template.height:.2f} m "
+                          "(set performer.height_m in take.json; the root's depth scales with it)")
+    return template.scaled(float(height) / template.height), \
+        f"performer height {float(height):.2f} m from take.json (the template scaled x{float(height) / template.height:.3f})"
+
+
 def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_MARKER_SET) -> TakeInputs:
     """Stage 1: the take's keypoints (read or detected once), its calibration (calibration.json,
     made from the same keypoints if missing) and its IMU data on the video's frames.
@@ -144,7 +160,9 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
     kp, padded = _pad(kp, n_frames)
     if padded:
         notes.append(f"keypoints end {padded} frames before the video: those frames have no 2D input")
-    template = body if body is not None else load_template()
+    template, size_note = performer_body(take, body)
+    if size_note:
+        notes.append(size_note)
     take_file = take.root / TAKE_FILE
     # A calibration made before take.json last changed may rest on other frames or another sync.
     stale = take.calibration_path.exists() and take_file.exists() and \

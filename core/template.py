@@ -5,7 +5,7 @@ numpy only. Everything is in the core frame (Y-up, metres, T-pose).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -36,6 +36,14 @@ class Template:
     @property
     def height(self) -> float:
         return float(self.vertices[:, 1].max() - self.vertices[:, 1].min())
+
+    def scaled(self, factor: float) -> "Template":
+        """The same body `factor` times as tall (every length scaled about the origin)."""
+        f = float(factor)
+        return replace(self, rest_joints=self.rest_joints * f, vertices=self.vertices * f,
+                       landmarks={k: v * f for k, v in self.landmarks.items()},
+                       sites={k: v * f for k, v in self.sites.items()},
+                       source=f"{self.source} scaled x{f:.3f}")
 
     def marker_set(self, name: str = "blazepose33") -> MarkerSet:
         return build_marker_set(name, self.rest_joints, self.landmarks)

@@ -326,12 +326,13 @@ def jump_take(template, offset, fps=30.0, imu_rate=100.0, seconds=6.0, noise=0.0
     return kp, streams
 
 
-def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False):
+def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, scale=1.0, height_m=None):
     """The demo take's dance with the torso held upright (spine, neck, head and the pelvis's
     tilt straightened; the pelvis keeps its heading and path) before a level camera:
     projected keypoints, 4 IMUs at 60 Hz from the same motion, and the true calibration
-    written as calibration.json. Returns the camera-frame joints per frame (the Motion with
-    return_motion) and the first frame of the dance."""
+    written as calibration.json. scale: the performer that many times the template's size
+    (height_m: the height take.json gives, if any). Returns the camera-frame joints per frame
+    (the Motion with return_motion) and the first frame of the dance."""
     import json
     from pathlib import Path
 
@@ -357,7 +358,9 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False):
     local[:, 0] = facing @ axis_rotation(1, yaw)
     for name in ("spine1", "spine2", "spine3", "neck", "head"):
         local[:, JOINT_INDEX[name]] = np.eye(3)
-    motion = Motion(local, gt.trans, gt.fps, gt.rest_joints, "camera")
+    template = template.scaled(scale) if scale != 1.0 else template
+    trans = (gt.trans + gt.rest_joints[0]) * scale - template.rest_joints[0]      # the same image, scaled depth
+    motion = Motion(local, trans, gt.fps, template.rest_joints, "camera")
     G, J = motion.forward()
     intr = cam.Intrinsics(*(spec["camera"][k] for k in ("fx", "fy", "cx", "cy")), 640, 480)
     px, _ = cam.project(template.marker_set("blazepose33").positions(G, J), intr)
@@ -377,6 +380,6 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False):
         "keypoints": "kp.npz", "imu": {"format": "generic_csv", "files": ["imu.csv"]}, "sync": {"offset_s": 0.0},
         "calibration": {"apose_frame": spec["calibration"]["apose_frame"],
                         "tpose_frame": spec["calibration"]["tpose_frame"], "pitch_deg": 0.0},
-        "camera": spec["camera"]}, indent=2))
+        "camera": spec["camera"], **({"performer": {"height_m": height_m}} if height_m else {})}, indent=2))
     Calibration(R_i2c, dict(zip(sites.names, R_s2b))).save(folder / "calibration.json")
     return (motion if return_motion else J), int(gt.meta.get("first_clip_frame", 0))

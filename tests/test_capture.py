@@ -115,3 +115,19 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
     lean_mm = 1000 * ((p[:, neck] - p[:, pelvis]) - (q[:, neck] - q[:, pelvis]))[:, 2].mean()
     assert abs(lean_mm) < 15.0, lean_mm
+
+
+def test_a_tall_performer_is_placed_at_depth_when_take_json_gives_the_height(tmp_path, template):
+    """A performer 8 % taller than the template: solved as the template, the pelvis lands
+    about 8 % too near; with performer.height_m in take.json, within 2 % of its depth."""
+    from helpers import upright_take
+    height = 1.08 * template.height
+    bias = {}
+    for given in (None, height):
+        truth, first = upright_take(tmp_path / str(given), template, scale=1.08, height_m=given)
+        result = capture(load_take(tmp_path / str(given)), refine=False)
+        depth = result.motion.joints[first:, 0, 2]
+        bias[given] = float(np.median(depth / truth[first:, 0, 2] - 1.0))
+        assert any(("performer height" in n) for n in result.notes), result.notes
+    assert bias[None] < -0.05, bias
+    assert abs(bias[height]) < 0.02, bias
