@@ -32,18 +32,22 @@ class JointMap:
     """template joint -> (source position: name or ((name, weight), ...), source rotation driver)."""
     name: str
     joints: dict
-    reference: str = "first"     # 'first' frame, or 'rest' (the skeleton's zero pose, ASF)
+    reference: str = "first"     # 'first' frame, or 'rest' (the skeleton's zero pose: ASF, BVH offsets)
 
 
 def _side(table: dict, left: str, right: str) -> dict:
+    """Expand '{s}' rows per side ({S}: the source's side prefix); {L} and {R} name both sides in any row."""
     out = {}
+
+    def fill(x, S):
+        return x.format(S=S, L=left, R=right) if isinstance(x, str) else tuple((fill(n, S), w) for n, w in x)
+
     for k, v in table.items():
         if "{s}" in k:
             for s, S in (("left", left), ("right", right)):
-                out[k.format(s=s)] = tuple(x.format(S=S) if isinstance(x, str) else
-                                           tuple((n.format(S=S), w) for n, w in x) for x in v)
+                out[k.format(s=s)] = tuple(fill(x, S) for x in v)
         else:
-            out[k] = v
+            out[k] = tuple(fill(x, "") for x in v)
     return out
 
 
@@ -97,7 +101,68 @@ BANDAI_NAMCO = JointMap("bandai_namco", _side({
     "{s}_hand": ("Hand_{S}_end", "Hand_{S}"),
 }, "L", "R"))
 
-JOINT_MAPS = {m.name: m for m in (CMU_ASF, CC_BASE, BANDAI_NAMCO)}
+# CMU in the widely shared Daz-named BVH conversion (the bvh_daz clips; 120 fps). The rest pose
+# of the offsets is a T-pose with the forearms a little forward; frame 0 is that pose (to a few
+# degrees) and frames 1-5 blend from it into the motion, so the offsets' zero pose is the
+# reference. `hip` sits 2.6 cm below the thigh joints and `abdomen` at the waist, 18 cm above
+# them: spine1 goes halfway between (moving with `hip`), spine2 at the abdomen, spine3 at the chest.
+DAZ = JointMap("daz", _side({
+    "pelvis": ((("{L}Thigh", 0.45), ("{R}Thigh", 0.45), ("abdomen", 0.1)), "hip"),
+    "spine1": ((("hip", 0.5), ("abdomen", 0.5)), "hip"),
+    "spine2": ("abdomen", "abdomen"),
+    "spine3": ("chest", "chest"),
+    "neck": ("neck", "neck"),
+    "head": ("head", "head"),
+    "{s}_hip": ("{S}Thigh", "{S}Thigh"), "{s}_knee": ("{S}Shin", "{S}Shin"),
+    "{s}_ankle": ("{S}Foot", "{S}Foot"), "{s}_foot": ("{S}Foot_end", "{S}Foot"),
+    "{s}_collar": ("{S}Collar", "{S}Collar"), "{s}_shoulder": ("{S}Shldr", "{S}Shldr"),
+    "{s}_elbow": ("{S}ForeArm", "{S}ForeArm"), "{s}_wrist": ("{S}Hand", "{S}Hand"),
+    "{s}_hand": ("{S}Mid1", "{S}Hand"),
+}, "l", "r"), reference="rest")
+
+# Two clips of the same BVH collection (CMU 16_01, 16_02; 30 fps) are on the ASF skeleton with
+# its bone names (hip, lhipjoint, lfemur, ..., upperneck, lclavicle, lhumerus, ...): a BVH
+# joint sits where its ASF bone starts, as in CMU_ASF, but the thorax and the wrists have no
+# length (lowerneck and the clavicles start where the thorax does, the hand at the wrist). So
+# the spine moves one bone down (spine1 halfway up lowerback, spine2 at upperback, spine3
+# halfway up upperback, turning with the thorax: the template's collars sit well above its
+# spine3; 2.7 cm mean from the source's directions, CMU_ASF's 3.9) and the hand sits at the
+# fingers' start.
+CMU_ASF_BVH = JointMap("cmu_asf_bvh", _side({
+    "pelvis": ((("lfemur", 0.375), ("rfemur", 0.375), ("hip", 0.25)), "hip"),
+    "spine1": ((("hip", 0.5), ("upperback", 0.5)), "lowerback"),
+    "spine2": ("upperback", "upperback"),
+    "spine3": ((("upperback", 0.5), ("thorax", 0.5)), "thorax"),
+    "neck": ("upperneck", "upperneck"),
+    "head": ("head", "head"),
+    "{s}_hip": ("{S}femur", "{S}femur"), "{s}_knee": ("{S}tibia", "{S}tibia"),
+    "{s}_ankle": ("{S}foot", "{S}foot"), "{s}_foot": ("{S}toes", "{S}toes"),
+    "{s}_collar": ((("{S}clavicle", 0.8), ("{S}humerus", 0.2)), "{S}clavicle"),
+    "{s}_shoulder": ("{S}humerus", "{S}humerus"),
+    "{s}_elbow": ("{S}radius", "{S}radius"), "{s}_wrist": ("{S}wrist", "{S}wrist"),
+    "{s}_hand": ("{S}fingers", "{S}hand"),
+}, "l", "r"), reference="rest")
+
+# keijiro/CMUMocap's FBX clips on its "Neo" rig, as training/fbx_motion.py samples them: rotations
+# from the rig's T-pose (Base.fbx), so the rest pose is the reference; `Neo_*Hand_end` are the
+# points it adds beyond the wrists. Neo_Hips sits 4 cm above the thighs (SMPL's pelvis 2.4 cm);
+# its collar bones start 9 cm out and 5 cm above the shoulder joints, so the template's collars
+# go 40 % of the way towards the chest (Spine2), which keeps its clavicles level.
+KEIJIRO_NEO = JointMap("keijiro_neo", _side({
+    "pelvis": ((("Neo_Hips", 0.6), ("Neo_{L}UpLeg", 0.2), ("Neo_{R}UpLeg", 0.2)), "Neo_Hips"),
+    "spine1": ("Neo_Spine", "Neo_Spine"),
+    "spine2": ("Neo_Spine1", "Neo_Spine1"),
+    "spine3": ("Neo_Spine2", "Neo_Spine2"),
+    "neck": ("Neo_Neck", "Neo_Neck"),
+    "head": ("Neo_Head", "Neo_Head"),
+    "{s}_hip": ("Neo_{S}UpLeg", "Neo_{S}UpLeg"), "{s}_knee": ("Neo_{S}Leg", "Neo_{S}Leg"),
+    "{s}_ankle": ("Neo_{S}Foot", "Neo_{S}Foot"), "{s}_foot": ("Neo_{S}ToeBase", "Neo_{S}ToeBase"),
+    "{s}_collar": ((("Neo_{S}Shoulder", 0.6), ("Neo_Spine2", 0.4)), "Neo_{S}Shoulder"),
+    "{s}_shoulder": ("Neo_{S}Arm", "Neo_{S}Arm"), "{s}_elbow": ("Neo_{S}ForeArm", "Neo_{S}ForeArm"),
+    "{s}_wrist": ("Neo_{S}Hand", "Neo_{S}Hand"), "{s}_hand": ("Neo_{S}Hand_end", "Neo_{S}Hand"),
+}, "Left", "Right"), reference="rest")
+
+JOINT_MAPS = {m.name: m for m in (CMU_ASF, CC_BASE, BANDAI_NAMCO, DAZ, CMU_ASF_BVH, KEIJIRO_NEO)}
 
 
 def mapped_positions(src: SourceMotion, jmap: JointMap, rest: bool = False) -> np.ndarray:
