@@ -5,6 +5,11 @@ HYBRIDCAP_MOCAP to move it). Clips are retargeted onto the template at 60 fps
 and cached under datasets/motions/. Only CMU data may train shipped weights;
 Bandai Namco (CC BY-NC 4.0) is for evaluation and experiments only.
 
+CMU comes in four conversions: the original ASF/AMC, BVH on Reallusion's CC_Base
+rig, the Daz-named BVH collection and keijiro/CMUMocap's FBX. A trial (subject,
+trial number) is listed once: where two conversions hold it, the one listed first
+in CMU_KINDS is kept (duplicate_trials() says which were left out).
+
     python -m training.sources --card docs/data_card.md    # write the data card
 """
 from __future__ import annotations
@@ -12,15 +17,18 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from core.atomic import atomic_write_text
 from core.motion import Motion, load_motion
 from core.motion_io.asf_amc import read_asf_amc
 from core.motion_io.bvh import read_bvh_motion
-from core.retarget import BANDAI_NAMCO, CC_BASE, CMU_ASF, retarget
+from core.motion_io.source import SourceMotion
+from core.retarget import BANDAI_NAMCO, CC_BASE, CMU_ASF, CMU_ASF_BVH, DAZ, KEIJIRO_NEO, retarget
 from core.template import load_template
 
 REPO = Path(__file__).resolve().parents[1]
@@ -36,6 +44,18 @@ LICENCES = {
 # modern dance, salsa (both partners), and the dance-style Bandai takes for evaluation.
 VALIDATION = ("05_10", "05_11", "60_13", "61_13", "90_30")
 TEST = ("05_16", "05_17", "60_14", "61_14", "55_25")
+# CMU conversions in order of preference for a trial more than one holds.
+CMU_KINDS = ("asf_amc", "bvh_cc_base", "bvh_daz", "fbx_keijiro")
+# What the CMU index's terse descriptions leave out (../shared/mocap/README.md).
+SUBJECT_TOPICS = {85: "breakdance", 135: "martial arts"}
+# Daz-named BVH: frame 0 is the T-pose and frames 1-5 blend from it into the motion.
+DAZ_LEAD_IN = 6
+# Clips left out, and why.
+EXCLUDED = {
+    ("bvh_daz", "09_10"): "a broken conversion of a run: its first 5 frames lie 1.2 m below the rest (then "
+                          "the root jumps 2.4 m), the root moves at 9-11 m/s in bursts, and retargeted, the "
+                          "lowest foot point stays 32 cm above the floor at the median frame",
+}
 
 
 @dataclass(frozen=True)
@@ -49,10 +69,21 @@ class Clip:
     asf: Path | None = None
 
     @property
+    def trial(self) -> tuple[int, int] | None:
+        """(subject, trial) of a CMU clip, whatever the file's spelling (002_01 and 02_01 alike)."""
+        m = re.fullmatch(r"(\d+)_(\d+)", self.name)
+        return (int(m.group(1)), int(m.group(2))) if self.source == "cmu" and m else None
+
+    @property
+    def trial_id(self) -> str:
+        """The CMU spelling, as VALIDATION and TEST list trials ('05_10'); other clips' own name."""
+        return f"{self.trial[0]:02d}_{self.trial[1]:02d}" if self.trial else self.name
+
+    @property
     def split(self) -> str:
         if self.source == "bandai_namco":
             return "eval_nc"
-        return "val" if self.name in VALIDATION else "test" if self.name in TEST else "train"
+        return "val" if self.trial_id in VALIDATION else "test" if self.trial_id in TEST else "train"
 
     @property
     def is_dance(self) -> bool:
@@ -72,7 +103,21 @@ def _cmu_index() -> dict[tuple[int, int], tuple[str, float]]:
     return out
 
 
-def catalogue() -> list[Clip]:
+def _bvh_header(path: Path) -> tuple[int, float]:
+    """(frames, fps) from a BVH file's MOTION header, without reading the motion."""
+    frames, fps = 0, 0.0
+    with open(path, errors="replace") as f:
+        for line in f:
+            if line.startswith("Frames:"):
+                frames = int(line.split()[1])
+            elif line.startswith("Frame Time:"):
+                fps = 1.0 / float(line.split()[2])
+                break
+    return frames, fps
+
+
+def _all_clips() -> list[Clip]:
+    """Every clip of every source, trials held by two CMU conversions included."""
     index = _cmu_index()
     clips = []
     for amc in sorted((MOCAP / "cmu" / "asf_amc").glob("*.amc")):
@@ -84,10 +129,80 @@ def catalogue() -> list[Clip]:
         subject, trial = (int(x) for x in bvh.stem.split("_"))
         desc, _ = index.get((subject, trial), ("", 60.0))
         clips.append(Clip(bvh.stem, "cmu", "bvh_cc_base", bvh, 60.0, desc))
+    for bvh in sorted((MOCAP / "cmu" / "bvh_daz").glob("*.bvh")):
+        if ("bvh_daz", bvh.stem) in EXCLUDED:
+            continue
+        subject, trial = (int(x) for x in bvh.stem.split("_"))
+        desc, _ = index.get((subject, trial), ("", 120.0))
+        # 120 fps, except 16_01 and 16_02 (30 fps, the ASF-named skeleton): the header says.
+        clips.append(Clip(bvh.stem, "cmu", "bvh_daz", bvh, _bvh_header(bvh)[1] or 120.0, desc))
+    for fbx in sorted((MOCAP / "cmu" / "fbx_keijiro").glob("*.fbx")):
+        if fbx.stem == "Base":                 # the rig alone, in its T-pose: the clips' rest pose
+            continue
+        subject, trial = (int(x) for x in fbx.stem.split("_"))
+        desc, _ = index.get((subject, trial), ("", 120.0))
+        topic = SUBJECT_TOPICS.get(subject)
+        # keijiro's conversion runs at 30 fps (the rate Blender's importer reads from each file).
+        clips.append(Clip(fbx.stem, "cmu", "fbx_keijiro", fbx, 30.0, f"{topic} - {desc}" if topic else desc))
     for bvh in sorted((MOCAP / "bandai_namco" / "data").glob("*.bvh")):
         content, style = bvh.stem.split("_")[1:3]
         clips.append(Clip(bvh.stem, "bandai_namco", "bvh_bandai", bvh, 30.0, f"{content} ({style})"))
     return clips
+
+
+def _dedup(clips: list[Clip]) -> tuple[list[Clip], list[tuple[Clip, Clip]]]:
+    """Clips with each CMU trial once (the conversion first in CMU_KINDS kept), and (left out, kept) pairs."""
+    keep: dict[tuple[int, int], Clip] = {}
+    for c in sorted((c for c in clips if c.trial), key=lambda c: CMU_KINDS.index(c.kind)):
+        keep.setdefault(c.trial, c)
+    out, dropped = [], []
+    for c in clips:
+        if c.trial and keep[c.trial] is not c:
+            dropped.append((c, keep[c.trial]))
+        else:
+            out.append(c)
+    return out, dropped
+
+
+def catalogue() -> list[Clip]:
+    """Every clip we use, each CMU trial once (see duplicate_trials)."""
+    return _dedup(_all_clips())[0]
+
+
+def duplicate_trials() -> list[tuple[Clip, Clip]]:
+    """(clip left out, clip kept) for each CMU trial that two conversions hold. The Daz BVH
+    collection repeats 02_01-02_04, 03_01, 03_02, 06_01 and 07_01-07_12 of bvh_cc_base and
+    05_01 of asf_amc; the earlier conversions are kept (the CC_Base clips have their T-pose
+    frame, and asf_amc is the original)."""
+    return _dedup(_all_clips())[1]
+
+
+def _lead_in(src: SourceMotion, daz: bool) -> int:
+    """Frames to drop at the start of a Daz-named BVH clip: the T-pose and the blend out of it
+    (DAZ_LEAD_IN), and up to the last jump of the root (by 8 % of the leg's length in a frame)
+    in the first half second: 07_12 begins with two frames far below the floor, and 03_02's
+    first 25 frames are frozen, then jump."""
+    P = src.positions[:, 0]
+    hips = [n for n in ("lThigh", "lfemur") if n in src.names]
+    feet = [n for n in ("lFoot", "lfoot") if n in src.names]
+    leg = np.linalg.norm(src.rest_positions[src.index(hips[0])] - src.rest_positions[src.index(feet[0])]) \
+        if hips and feet else 1.0
+    steps = np.linalg.norm(np.diff(P[: int(0.5 * src.fps) + 1], axis=0), axis=1)
+    jumps = np.flatnonzero(steps > 0.08 * leg)
+    return max(DAZ_LEAD_IN if daz else 0, int(jumps[-1]) + 1 if len(jumps) else 0)
+
+
+def _sliced(src: SourceMotion, start: int) -> SourceMotion:
+    return replace(src, positions=src.positions[start:], rotations=src.rotations[start:],
+                   meta={**src.meta, "dropped_frames": start})
+
+
+def read_daz_bvh(path) -> tuple[SourceMotion, object]:
+    """A clip of the Daz-named BVH collection without its lead-in, and its joint map
+    (DAZ, or CMU_ASF_BVH for the clips on the ASF-named skeleton)."""
+    src = read_bvh_motion(path)
+    daz = "abdomen" in src.names
+    return _sliced(src, _lead_in(src, daz)), DAZ if daz else CMU_ASF_BVH
 
 
 def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
@@ -102,6 +217,13 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
         # Frame 0 is the prepended T-pose: the retarget's reference; then drop it.
         m = retarget(read_bvh_motion(clip.path), CC_BASE, rest)
         m = m.slice(1, len(m))
+    elif clip.kind == "bvh_daz":
+        src, jmap = read_daz_bvh(clip.path)
+        m = retarget(src, jmap, rest)
+    elif clip.kind == "fbx_keijiro":
+        # Blender's FBX importer, in a child process.
+        from .fbx_motion import read_fbx_motion
+        m = retarget(read_fbx_motion(clip.path, clip.path.with_name("Base.fbx")), KEIJIRO_NEO, rest)
     else:
         m = retarget(read_bvh_motion(clip.path), BANDAI_NAMCO, rest)
     # Put the floor at y = 0: the lowest foot point over the clip.
@@ -113,48 +235,81 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
     return m
 
 
-def data_card(clips: list[Clip]) -> str:
+KIND_NOTES = {
+    "asf_amc": "CMU's original ASF skeletons and AMC motions",
+    "bvh_cc_base": "CMU retargeted to Reallusion's CC_Base rig (BVH, 60 fps, a T-pose frame first)",
+    "bvh_daz": "the widely shared Daz-named BVH conversion of CMU (120 fps; 16_01 and 16_02 on the ASF-named "
+               "skeleton at 30 fps); the T-pose frame and the blend out of it are dropped",
+    "fbx_keijiro": "keijiro/CMUMocap's FBX clips (30 fps, its Neo rig; read with Blender's FBX importer, "
+                   "training/fbx_motion.py)",
+    "bvh_bandai": "Bandai Namco Research Motion Dataset 1 (BVH, 30 fps)",
+}
+
+
+def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = ()) -> str:
     rows = {}
     for c in clips:
         key = (c.source, c.kind, c.split)
         n, minutes, dance = rows.get(key, (0, 0.0, 0))
-        frames = _frame_count(c)
-        rows[key] = (n + 1, minutes + frames / c.fps / 60.0, dance + c.is_dance)
+        rows[key] = (n + 1, minutes + clip_seconds(c) / 60.0, dance + c.is_dance)
     out = ["# Data card", "",
            "Motion capture behind HybridCap's synthetic training and evaluation data",
            "(written by `python -m training.sources --card docs/data_card.md`).", "",
            "| source | format | split | clips | minutes | dance clips |", "| --- | --- | --- | ---: | ---: | ---: |"]
     for (source, kind, split), (n, minutes, dance) in sorted(rows.items()):
         out.append(f"| {source} | {kind} | {split} | {n} | {minutes:.1f} | {dance} |")
+    out += ["", "Formats:", ""] + [f"- {k}: {v}." for k, v in KIND_NOTES.items() if any(c.kind == k for c in clips)]
     out += ["", "## Licences", ""] + [f"- **{k}**: {v}" for k, v in LICENCES.items()]
     out += ["", "## Splits", "",
             f"- validation (dance-heavy, CMU): {', '.join(VALIDATION)}",
             f"- test (dance-heavy, CMU): {', '.join(TEST)}",
             "- eval_nc: every Bandai Namco clip; never used for training shipped weights.",
-            "- train: every other CMU clip.", "",
-            "Synthetic observations (cameras, 2D keypoints, IMUs) are generated from these clips by",
+            "- train: every other CMU clip."]
+    if duplicates:
+        by_kind: dict[tuple[str, str], list[str]] = {}
+        for dup, kept in duplicates:
+            by_kind.setdefault((dup.kind, kept.kind), []).append(dup.trial_id)
+        out += ["- each CMU trial once: " + "; ".join(
+            f"{len(names)} {dup} clip{'s' if len(names) > 1 else ''} left out as {kept} holds "
+            f"{'them' if len(names) > 1 else 'it'} ({', '.join(names)})"
+            for (dup, kept), names in sorted(by_kind.items())) + "."]
+    out += [f"- left out: {kind} {name}, {why}." for (kind, name), why in EXCLUDED.items()]
+    out += ["", "Synthetic observations (cameras, 2D keypoints, IMUs) are generated from these clips by",
             "`python -m training.generate`; see `training/` for the models of each."]
     return "\n".join(out) + "\n"
 
 
-def _frame_count(c: Clip) -> int:
+def clip_seconds(c: Clip) -> float:
+    """The clip's length in seconds, from its file's header (FBX: the retargeted clip, cached)."""
+    if c.kind == "fbx_keijiro":
+        return len(load_clip(c)) / 60.0
     if c.kind == "asf_amc":
-        return sum(1 for line in open(c.path) if line.strip().isdigit())
-    with open(c.path) as f:
-        for line in f:
-            if line.startswith("Frames:"):
-                return int(line.split()[1])
-    return 0
+        return sum(1 for line in open(c.path) if line.strip().isdigit()) / c.fps
+    frames, fps = _bvh_header(c.path)
+    return frames / (fps or c.fps)
+
+
+def _kept_sections(card: Path) -> str:
+    """What other tools wrote into an existing card: everything from its first '<!-- ' line on
+    (training/varied_set.py's section)."""
+    if not card.exists():
+        return ""
+    text = card.read_text()
+    at = text.find("\n<!-- ")
+    return text[at + 1:] if at >= 0 else ""
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="catalogue of motion sources")
-    ap.add_argument("--card", type=Path, help="write the data card here")
+    ap.add_argument("--card", type=Path, help="write the data card here (sections other tools wrote are kept)")
     args = ap.parse_args(argv)
-    clips = catalogue()
-    text = data_card(clips)
+    all_clips = _all_clips()
+    clips, duplicates = _dedup(all_clips)
+    text = data_card(clips, duplicates)
     if args.card:
-        args.card.write_text(text)
+        kept = _kept_sections(args.card)
+        text = text + ("\n" + kept if kept else "")
+        atomic_write_text(args.card, text)
         print(f"wrote {args.card}")
     else:
         print(text)
