@@ -21,7 +21,7 @@ from core.motion import Motion
 from core.skeleton import key_bone_lengths
 from core.template import load_template
 
-from . import augment
+from . import augment, motion_edits
 from .cameras import capture_cameras
 from .imu_synth import ImuNoise, synthesize_imus
 from .keypoint_noise import KeypointNoise, apply_noise
@@ -65,6 +65,19 @@ class GenerationConfig:
     mirror_prob: float = 0.5
     keypoint_noise: dict = field(default_factory=dict)    # overrides of KeypointNoise
     imu_noise: dict = field(default_factory=dict)
+    # Wider motion (training/augment.py, motion_edits.squat), each off at 0. A copy of a clip
+    # takes, with these probabilities: the upper body of another clip of the split (its own
+    # root path and legs kept), a torso lean (degrees forward, and to the side either way, in
+    # a window), squats in a window, a turn (a root yaw ramp of turn_deg either way); and with
+    # perturb_deg > 0 every joint moves by smooth offsets of that size inside its limits.
+    combine_prob: float = 0.0
+    perturb_deg: float = 0.0
+    lean_prob: float = 0.0
+    lean_forward_deg: tuple = (-15.0, 35.0)
+    lean_side_deg: float = 15.0
+    squat_prob: float = 0.0
+    turn_prob: float = 0.0
+    turn_deg: tuple = (60.0, 180.0)
 
 
 def make_sequence(motion: Motion, cfg: GenerationConfig, rng: np.random.Generator) -> dict:
@@ -101,7 +114,36 @@ def make_sequence(motion: Motion, cfg: GenerationConfig, rng: np.random.Generato
     }
 
 
-def augmented(motion: Motion, cfg: GenerationConfig, rng: np.random.Generator) -> Motion:
+def widened(motion: Motion, cfg: GenerationConfig, rng: np.random.Generator, partners=()) -> Motion:
+    """The wider-motion augmentations the config turns on (none draws from rng when off, so a
+    config without them generates what it did before they existed). `partners`: other clips
+    of the split, for the upper body."""
+    m = motion
+    dur = len(m) / m.fps
+    if cfg.combine_prob > 0 and len(partners) and rng.random() < cfg.combine_prob:
+        upper = partners[int(rng.integers(len(partners)))]
+        start = int(rng.integers(0, max(len(upper) - len(m), 0) + 1))
+        m = augment.combine_bodies(upper, m, start)
+        dur = len(m) / m.fps
+    if cfg.perturb_deg > 0:
+        m = augment.perturb_joints(m, rng, cfg.perturb_deg)
+    if cfg.squat_prob > 0 and rng.random() < cfg.squat_prob:
+        length = min(rng.uniform(2.0, 6.0), dur)
+        m = motion_edits.squat(m, start_s=rng.uniform(0.0, dur - length), length_s=length,
+                               period_s=rng.uniform(1.2, 2.5), depth_deg=rng.uniform(30.0, 70.0))
+    if cfg.lean_prob > 0 and rng.random() < cfg.lean_prob:
+        length = rng.uniform(min(1.5, dur), dur)
+        m = augment.lean(m, rng.uniform(*cfg.lean_forward_deg), rng.uniform(-1, 1) * cfg.lean_side_deg,
+                         start_s=rng.uniform(0.0, dur - length), length_s=length)
+    if cfg.turn_prob > 0 and rng.random() < cfg.turn_prob:
+        duration = rng.uniform(0.8, 2.5)
+        m = augment.turn(m, rng.choice([-1.0, 1.0]) * rng.uniform(*cfg.turn_deg),
+                         start_s=rng.uniform(0.0, max(dur - duration, 0.0)), duration_s=duration)
+    return m
+
+
+def augmented(motion: Motion, cfg: GenerationConfig, rng: np.random.Generator, partners=()) -> Motion:
+    motion = widened(motion, cfg, rng, partners)
     m = augment.mirror(motion) if rng.random() < cfg.mirror_prob else motion
     m = augment.time_scale(m, rng.uniform(*cfg.time_scale))
     m = augment.rotate_heading(m, rng.uniform(0, 2 * np.pi))
@@ -134,7 +176,8 @@ def generate(clips: list[tuple[str, Motion]], out_dir, cfg: GenerationConfig, pr
 
     for k, (c, name, motion, copy) in enumerate(jobs):
         rng = np.random.default_rng([cfg.seed, c, copy])
-        m = augmented(motion, cfg, rng)
+        partners = [other for i, (_, other) in enumerate(clips) if i != c] if cfg.combine_prob > 0 else ()
+        m = augmented(motion, cfg, rng, partners)
         starts = range(0, max(len(m) - cfg.seq_len, 0) + 1, cfg.stride) if len(m) >= cfg.seq_len else []
         for w, start in enumerate(starts):
             seq_rng = np.random.default_rng([cfg.seed, c, copy, w])
