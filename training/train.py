@@ -47,6 +47,9 @@ class TrainConfig:
     fps: float = 60.0
     val_sequences: int = 32
     max_steps_per_epoch: int = 0        # 0: a full pass
+    # GenerationConfig fields the training data is generated with (python -m training.generate
+    # --config reads this section of a training config); {} for the defaults.
+    generation: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, path) -> "TrainConfig":
