@@ -151,3 +151,22 @@ def test_generation_with_wider_motion_is_deterministic(template, tmp_path, rng):
     assert a["sequences"] == b["sequences"] > 0 and a["config"]["turn_prob"] == 0.5
     for sa, sb in zip(iter_sequences(tmp_path / "a"), iter_sequences(tmp_path / "b")):
         assert all(np.array_equal(sa[k], sb[k]) for k in sa)
+
+
+def test_wide_motion_config_turns_them_on_and_the_others_leave_them_off():
+    import json
+    from pathlib import Path
+
+    from training.generate import generation_fields
+    from training.train import TrainConfig
+    configs = Path(__file__).resolve().parents[1] / "training" / "configs"
+    wide = TrainConfig.load(configs / "wide_motion.json")
+    base = json.loads((configs / "capture_cameras.json").read_text())
+    assert {k: v for k, v in wide.__dict__.items() if k not in ("generation", "train_data", "out")} == \
+        {k: v for k, v in TrainConfig(**base).__dict__.items() if k not in ("generation", "train_data", "out")}
+    on = GenerationConfig(**generation_fields(json.loads((configs / "wide_motion.json").read_text())))
+    assert on.combine_prob > 0 and on.perturb_deg > 0 and on.lean_prob > 0 and on.squat_prob > 0 and on.turn_prob > 0
+    for path in configs.rglob("*.json"):
+        if path.name != "wide_motion.json":
+            off = GenerationConfig(**generation_fields(json.loads(path.read_text())))
+            assert (off.combine_prob, off.perturb_deg, off.lean_prob, off.squat_prob, off.turn_prob) == (0, 0, 0, 0, 0)

@@ -167,6 +167,6 @@ def test_data_card_keeps_the_sections_other_tools_wrote(tmp_path):
     daz = sources.Clip("08_01", "cmu", "bvh_daz", DATA / "08_01_daz_first150.bvh", 120.0, "walk")
     cc = sources.Clip("001_01", "cmu", "bvh_cc_base", DATA / "001_01_first150.bvh", 60.0, "walk")
     text = sources.data_card([cc], [(daz, cc)])
-    assert "| cmu | bvh_cc_base | train | 1 | 0.0 | 0 |" in text
+    assert "| cmu | bvh_cc_base | train | 1 | 0.0 | 0.0 | 0 |" in text
     assert "1 bvh_daz clip left out as bvh_cc_base holds it (08_01)" in text
     assert sources.clip_seconds(daz) == pytest.approx(150 / 120.0)

@@ -235,6 +235,7 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
     return m
 
 
+WINDOW_S = 6.0        # GenerationConfig's default window (seq_len 360 at 60 fps)
 KIND_NOTES = {
     "asf_amc": "CMU's original ASF skeletons and AMC motions",
     "bvh_cc_base": "CMU retargeted to Reallusion's CC_Base rig (BVH, 60 fps, a T-pose frame first)",
@@ -250,14 +251,19 @@ def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = ()) -> st
     rows = {}
     for c in clips:
         key = (c.source, c.kind, c.split)
-        n, minutes, dance = rows.get(key, (0, 0.0, 0))
-        rows[key] = (n + 1, minutes + clip_seconds(c) / 60.0, dance + c.is_dance)
+        n, minutes, long, dance = rows.get(key, (0, 0.0, 0.0, 0))
+        seconds = clip_seconds(c)
+        rows[key] = (n + 1, minutes + seconds / 60.0, long + (seconds >= WINDOW_S) * seconds / 60.0, dance + c.is_dance)
     out = ["# Data card", "",
            "Motion capture behind HybridCap's synthetic training and evaluation data",
            "(written by `python -m training.sources --card docs/data_card.md`).", "",
-           "| source | format | split | clips | minutes | dance clips |", "| --- | --- | --- | ---: | ---: | ---: |"]
-    for (source, kind, split), (n, minutes, dance) in sorted(rows.items()):
-        out.append(f"| {source} | {kind} | {split} | {n} | {minutes:.1f} | {dance} |")
+           f"| source | format | split | clips | minutes | in clips of {WINDOW_S:.0f} s or more | dance clips |",
+           "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    for (source, kind, split), (n, minutes, long, dance) in sorted(rows.items()):
+        out.append(f"| {source} | {kind} | {split} | {n} | {minutes:.1f} | {long:.1f} | {dance} |")
+    out += ["", (f"`python -m training.generate` cuts windows of `seq_len` frames (by default 360, {WINDOW_S:.0f} s; "
+                 "`training/configs/wide_motion.json`: 120): a clip shorter than one window (after the time "
+                 "scaling) gives none.")]
     out += ["", "Formats:", ""] + [f"- {k}: {v}." for k, v in KIND_NOTES.items() if any(c.kind == k for c in clips)]
     out += ["", "## Licences", ""] + [f"- **{k}**: {v}" for k, v in LICENCES.items()]
     out += ["", "## Splits", "",
