@@ -21,6 +21,7 @@ from .calibration import Calibration, load_calibration
 from .camera import Intrinsics
 from .errors import InputError
 from .features import assemble
+from .grounding import Ground, contact_targets, find_ground, sole_clearance
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
@@ -103,6 +104,7 @@ class CaptureResult:
     notes: list[str] = field(default_factory=list)
     keypoints: Keypoints | None = None  # the 2D input, one entry per frame
     intrinsics: object = None           # core.camera.Intrinsics of the video
+    ground: Ground | None = None        # the floor under the motion, its contacts and world frame
 
     @property
     def fps_achieved(self) -> float:
@@ -216,18 +218,30 @@ def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") 
                         inputs.keypoints.marker_set)
 
 
+def ground_of(joints: np.ndarray, body, fps: float, calibration: Calibration) -> Ground:
+    """core.grounding.find_ground for camera-frame joints of `body`, up from the calibration."""
+    return find_ground(joints, fps, body.rest_joints, getattr(body, "vertices", None),
+                       calibration.pitch_deg, calibration.roll_deg)
+
+
 def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray,
                   ori: np.ndarray, acc: np.ndarray, observed: np.ndarray, sites, body, config: RefinerConfig,
                   mode: str = "offline", progress=None,
-                  marker_set: str = NETWORK_MARKER_SET) -> tuple[np.ndarray, np.ndarray]:
+                  marker_set: str = NETWORK_MARKER_SET, ground: Ground | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The refiner on a network output: (F, 24, 3, 3) local rotations and (F, 3) pelvis.
 
     ori (F, N, 3, 3) and acc (F, N, 3): the observed IMUs' bone orientations and
     accelerations in the camera frame, observed (F, N) where they hold data; `sites`
-    their names. The other sites' accelerations come from the network (trust gamma_network)."""
+    their names. The other sites' accelerations come from the network (trust gamma_network).
+    ground: the floor and contacts found on the network's motion (offline only: a planted
+    foot's place is its mean over the contact, which streaming has not seen yet)."""
     n_frames = len(root)
     all_sites = body.imu_sites(SITE_NAMES)
     joints_cam = out.fk_joints + root[:, None]
+    vertices = getattr(body, "vertices", None)
+    clearance = sole_clearance(body.rest_joints, vertices)
+    use_ground = ground is not None and mode == "offline" and config.w_contact > 0
+    targets = contact_targets(joints_cam, ground, clearance) if use_ground else None
     net_acc = network_accelerations(out.global_rots, joints_cam, all_sites, config.fps,
                                     span_frames(config.fps, config.acc_span_s))
     obs_idx = [SITE_NAMES.index(s) for s in sites]
@@ -239,18 +253,23 @@ def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, c
             if observed[t, n]:
                 site_acc[s], trust[s] = acc[t, n], config.gamma_observed
         observations.append(FrameObservations(joints_cam[t], canonical[t], confidence[t], ori[t],
-                                              observed[t], site_acc, trust))
-    refiner = Refiner(body.rest_joints, body.marker_set(marker_set), body.imu_sites(sites), all_sites, config)
+                                              observed[t], site_acc, trust,
+                                              *((targets[t], ground.up, -ground.camera_height) if use_ground else ())))
+    refiner = Refiner(body.rest_joints, body.marker_set(marker_set), body.imu_sites(sites), all_sites, config,
+                      clearance)
     run = refiner.run_offline if mode == "offline" else refiner.run_streaming
     return run(out.local, root, observations, progress)
 
 
 def run_refiner(out: NetworkOutput, root: np.ndarray, inputs: TakeInputs, config: RefinerConfig,
-                mode: str = "offline", progress=None) -> tuple[np.ndarray, np.ndarray]:
-    """Stage 4: refine_motion on a take's inputs, every IMU of the take observed as recorded."""
+                mode: str = "offline", progress=None, ground: Ground | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 4: refine_motion on a take's inputs, every IMU of the take observed as recorded;
+    offline, the feet held where ground_of the network's motion finds them planted."""
+    if ground is None and mode == "offline":
+        ground = ground_of(out.fk_joints + root[:, None], inputs.body, inputs.fps, inputs.calibration)
     return refine_motion(out, root, inputs.canonical, inputs.confidence, inputs.orientations, inputs.accelerations,
                          inputs.imu.observed, inputs.sites, inputs.body, config, mode, progress,
-                         inputs.keypoints.marker_set)
+                         inputs.keypoints.marker_set, ground)
 
 
 def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: bool = True,
@@ -285,5 +304,8 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)
                   if not imu.observed[:, n].all()}
     kp = inputs.keypoints
+    ground = ground_of(motion.joints, inputs.body, inputs.fps, inputs.calibration)
+    motion.meta.update(ground.meta())
+    notes = inputs.notes + [ground.describe()]
     return CaptureResult(motion, net_motion, inputs.frames, np.flatnonzero(~kp.detected).tolist(), unobserved,
-                         inputs.calibration.residual_deg, seconds, inputs.notes, kp, inputs.intrinsics)
+                         inputs.calibration.residual_deg, seconds, notes, kp, inputs.intrinsics, ground)

@@ -69,3 +69,29 @@ def jitter(joints: np.ndarray, fps: float) -> float:
 def summary(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:
     return {"mpjpe_mm": mpjpe(pred, gt), "pa_mpjpe_mm": pa_mpjpe(pred, gt), "pck_0.2": pck(pred, gt),
             "accel_err": accel_error(pred, gt, fps), "jitter": jitter(pred, fps)}
+
+
+# --- grounding: the feet against the floor (core.grounding) ---------------------------------
+
+def foot_skating(joints_world: np.ndarray, contacts: np.ndarray) -> float:
+    """mm of horizontal motion per contact frame: each foot's ankle-and-ball midpoint,
+    frame to frame, over the frames `contacts` (F, 2) marks planted (Y-up world)."""
+    from .grounding import FOOT_JOINTS
+    p = joints_world[:, np.array(FOOT_JOINTS)].mean(2)[..., [0, 2]]         # (F, 2, 2) across the floor
+    step = np.linalg.norm(np.diff(p, axis=0), axis=-1)                      # (F-1, 2)
+    both = contacts[1:] & contacts[:-1]
+    return float(step[both].mean() * 1000) if both.any() else float("nan")
+
+
+def floor_penetration(joints_world: np.ndarray, clearance: np.ndarray) -> float:
+    """Mean depth (mm) of the soles below the floor y = 0 over all frames and feet (0 above it)."""
+    from .grounding import sole_heights
+    h = sole_heights(joints_world, np.array([0.0, 1.0, 0.0]), clearance)
+    return float(np.maximum(-h, 0.0).mean() * 1000)
+
+
+def contact_scores(pred: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """Precision and recall (%) of predicted contacts (F, 2) against the truth's."""
+    tp = (pred & truth).sum()
+    return (float(100 * tp / pred.sum()) if pred.sum() else float("nan"),
+            float(100 * tp / truth.sum()) if truth.sum() else float("nan"))

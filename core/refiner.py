@@ -8,7 +8,9 @@ joint angles inside physical limits, initialised from the network.
   by confidence;
 - E_acc: sensor-site accelerations match the measured ones for observed IMUs
   (trust gamma per frame) and the network's estimates for the other sites;
-- E_ori: observed IMUs' bone orientations match.
+- E_ori: observed IMUs' bone orientations match;
+- E_contact (offline, where core.grounding found the floor): a foot in contact stays
+  at its place on the floor (no sliding, no sinking), and no foot goes through it.
 Each term is normalised by a typical error (sigma_*, listed in RefinerConfig)
 before the paper's weights apply, so the weights mean the same whatever the
 units. Parameters per frame: 23 x 3 Euler angles (core.skeleton.EULER_ORDER)
@@ -32,6 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .acceleration import ACC_SPAN_S, span_frames
+from .grounding import FOOT_JOINTS, sole_clearance
 from .imu_sites import ImuSites
 from .joint_limits import LIMITS_RAD, clip_to_limits
 from .kinematics import forward_kinematics
@@ -73,6 +76,8 @@ class RefinerConfig:
     window_overlap: int = 30      # offline with workers: frames shared by neighbouring windows
     fps: float = 60.0
     acc_span_s: float = ACC_SPAN_S  # E_acc compares accelerations over +-span (rounded to frames, >= 1)
+    w_contact: float = 10.0       # E_contact (0: off)
+    sigma_contact: float = 0.02   # m: a planted foot's allowed drift, and a sole's below the floor
 
 
 @dataclass
@@ -85,6 +90,9 @@ class FrameObservations:
     imu_observed: np.ndarray      # (N,) bool
     site_acc: np.ndarray          # (S, 3) target acceleration of every site in `all_sites`
     site_trust: np.ndarray        # (S,) gamma per site (0 = no acceleration term)
+    foot_targets: np.ndarray | None = None   # (2, 2, 3) planted feet's ankle and ball (NaN: not in contact)
+    up: np.ndarray | None = None             # (3,) the world's up; with floor, E_contact applies
+    floor: float = 0.0                       # the floor's height along up (from the camera centre)
 
 
 OWNER = np.concatenate([np.repeat(np.arange(1, NUM_JOINTS), 3), np.zeros(3, int)])   # joint of each angle
@@ -220,6 +228,32 @@ class AccelerationTerm:
         return [(dS * coef * self.K * sc[..., None]).reshape(-1, NP) for (coef, _, _), sc in zip(self.windows, self.scales)]
 
 
+class ContactTerm:
+    """E_contact: planted feet's ankle and ball at their targets, and every sole above the
+    floor (a one-sided residual) (weight w_contact, scale sigma_contact metres). Frames
+    without a floor (obs.up None) add nothing."""
+
+    def __init__(self, cfg: RefinerConfig, feet: np.ndarray, clearance: np.ndarray):
+        self.scale = np.sqrt(cfg.w_contact) / cfg.sigma_contact
+        self.feet, self.clearance = feet.ravel(), clearance.ravel()        # joints (2, 2) -> 4
+
+    def __call__(self, pose, pts, dpts, obs: FrameObservations, jac: bool):
+        if obs.up is None or self.scale == 0.0:
+            return np.zeros(0), (np.zeros((0, NP)) if jac else None)
+        P = pts[self.feet]
+        target = obs.foot_targets.reshape(-1, 3) if obs.foot_targets is not None else np.full((4, 3), np.nan)
+        planted = np.isfinite(target).all(1)
+        hold = np.where(planted[:, None], P - np.nan_to_num(target), 0.0) * self.scale
+        below = np.minimum(P @ obs.up - self.clearance - obs.floor, 0.0)
+        res = np.concatenate([hold.ravel(), below * self.scale])
+        if not jac:
+            return res, None
+        dP = dpts[self.feet]                                             # (4, 3, NP)
+        d_hold = (dP * planted[:, None, None]).reshape(-1, NP) * self.scale
+        d_below = np.einsum("a,pan->pn", obs.up, dP) * (below < 0)[:, None] * self.scale
+        return res, np.concatenate([d_hold, d_below])
+
+
 class _PoseCache:
     """The Pose of the last parameter vector: the Jacobian is asked for at the point the
     residuals were just evaluated at, so each point's kinematics runs once."""
@@ -293,7 +327,9 @@ class Refiner:
         return span_frames(self.cfg.fps, self.cfg.acc_span_s)
 
     def __init__(self, rest_joints: np.ndarray, markers: MarkerSet, observed: ImuSites, all_sites: ImuSites,
-                 config: RefinerConfig = RefinerConfig()):
+                 config: RefinerConfig = RefinerConfig(), clearance: np.ndarray | None = None):
+        """clearance (2, 2): the feet's ankle and ball heights above the floor at rest
+        (core.grounding.sole_clearance), for E_contact."""
         self.rest = np.asarray(rest_joints, dtype=np.float64)
         self.markers, self.observed, self.all_sites, self.cfg = markers, observed, all_sites, config
         self.windows_solved = 0          # offline: how many windows the last run solved (1: in this process)
@@ -303,6 +339,11 @@ class Refiner:
         joints, marks = slice(0, NUM_JOINTS), slice(NUM_JOINTS, NUM_JOINTS + len(markers.joints))
         self._sites = slice(marks.stop, None)
         self.terms = [JointsTerm(config, joints), KeypointsTerm(config, marks), OrientationTerm(config, observed.bones)]
+        if config.w_contact > 0:
+            self.clearance = sole_clearance(self.rest) if clearance is None else np.asarray(clearance)
+            self.terms.append(ContactTerm(config, np.array(FOOT_JOINTS), self.clearance))
+        else:
+            self.clearance = clearance
         lo, hi = LIMITS_RAD[..., 0].ravel(), LIMITS_RAD[..., 1].ravel()
         self.lower = np.concatenate([lo, np.full(6, -np.inf)])
         self.upper = np.concatenate([hi, np.full(6, np.inf)])
@@ -431,7 +472,7 @@ class Refiner:
         edges = np.linspace(0, F, c.workers + 1).round().astype(int)
         spans = [(max(0, a - c.window_overlap), min(F, b + c.window_overlap), a, b) for a, b in zip(edges, edges[1:])]
         serial = Refiner(self.rest, self.markers, self.observed, self.all_sites,
-                         RefinerConfig(**{**self.cfg.__dict__, "workers": 1}))
+                         RefinerConfig(**{**self.cfg.__dict__, "workers": 1}), self.clearance)
         ctx = multiprocessing.get_context("fork")
         local, root = np.empty((F, NUM_JOINTS, 3, 3)), np.empty((F, 3))
         with ProcessPoolExecutor(len(spans), mp_context=ctx) as pool:

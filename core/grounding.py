@@ -1,0 +1,132 @@
+"""The floor under a capture, the feet's contacts with it, and the world frame they give.
+
+The camera sees the world's up as core.calibration.camera_up(pitch, roll): the IMUs'
+gravity through the calibration (the pitch and roll given, estimated, or level). Along
+that axis each foot's sole sits at the lowest of its ankle and toe points less their
+heights above the floor in the template's rest pose. A dancer has a foot on the floor in
+most frames, so the floor is a low percentile of the lower sole over the take, not its
+single lowest point (one noisy frame would float every other). A foot is in contact where
+its sole is near the floor and it hardly moves across it.
+
+The world frame: Y up (= -gravity), the floor at y = 0, the camera above the origin at
+the floor's distance, tilted by the calibration's pitch and roll (core.motion's world,
+as the Blender shot uses it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .calibration import camera_from_world_tilt, camera_up
+from .camera import Extrinsics
+from .skeleton import JOINT_INDEX
+
+# Each foot's points: the ankle and the ball of the foot (the template's "foot" joint).
+FOOT_JOINTS = ((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_foot"]),
+               (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_foot"]))
+FLOOR_PERCENTILE = 20.0        # of the lower sole's height over the take
+CONTACT_HEIGHT = 0.05          # m: a sole this near the floor may be standing on it
+CONTACT_SPEED = 0.35           # m/s across the floor: faster is a foot sliding or stepping
+MIN_CONTACT_FRAMES = 3
+
+
+@dataclass(frozen=True)
+class Ground:
+    """The floor and contacts of one take, in the camera frame."""
+    up: np.ndarray                 # (3,) world up in camera axes
+    camera_height: float           # m: the camera's height above the floor
+    contacts: np.ndarray           # (F, 2) bool: left and right foot on the floor
+    pitch_deg: float = 0.0
+    roll_deg: float = 0.0
+
+    def extrinsics(self) -> Extrinsics:
+        return world_extrinsics(self.pitch_deg, self.roll_deg, self.camera_height)
+
+    def meta(self) -> dict:
+        """What a Motion file keeps of it (core.motion.standing_camera reads it back)."""
+        return {"ground_pitch_deg": float(self.pitch_deg), "ground_roll_deg": float(self.roll_deg),
+                "ground_camera_height_m": float(self.camera_height)}
+
+    def describe(self) -> str:
+        share = 100.0 * self.contacts.any(1).mean() if len(self.contacts) else 0.0
+        return (f"floor {self.camera_height:.2f} m below the camera (pitch {self.pitch_deg:+.1f}, roll "
+                f"{self.roll_deg:+.1f} deg); a foot on it in {share:.0f} % of frames")
+
+
+def world_extrinsics(pitch_deg: float, roll_deg: float, camera_height: float) -> Extrinsics:
+    """World (Y up, floor y = 0, camera above the origin) -> camera, for a camera tilted by
+    pitch and roll (core.calibration.camera_from_world_tilt) at that height."""
+    R = camera_from_world_tilt(pitch_deg, roll_deg) @ np.diag([1.0, -1.0, -1.0])
+    return Extrinsics(R, -R @ np.array([0.0, camera_height, 0.0]))
+
+
+def sole_clearance(rest_joints: np.ndarray, vertices: np.ndarray | None = None) -> np.ndarray:
+    """(2, 2) height above the floor of each foot's points (ankle, ball) in the rest pose:
+    above the mesh's lowest vertex, or for a skeleton alone the ball's height as 2 cm."""
+    idx = np.array(FOOT_JOINTS)
+    y = rest_joints[idx, 1]
+    floor = vertices[:, 1].min() if vertices is not None else y.min() - 0.02
+    return y - floor
+
+
+def sole_heights(joints: np.ndarray, up: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """(F, 2) each sole's height along `up` from the camera centre (negative below it)."""
+    h = joints[:, np.array(FOOT_JOINTS)] @ up - clearance[None]
+    return h.min(-1)
+
+
+def foot_speed(joints: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
+    """(F, 2) each foot's speed across the floor (its ball and ankle's mean), m/s."""
+    p = joints[:, np.array(FOOT_JOINTS)].mean(2)                      # (F, 2, 3)
+    flat = p - (p @ up)[..., None] * up
+    if len(p) < 2:
+        return np.zeros(p.shape[:2])
+    v = np.gradient(flat, 1.0 / fps, axis=0)
+    return np.linalg.norm(v, axis=-1)
+
+
+def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """(F, 2) heights above the floor and speeds -> (F, 2) contacts, runs shorter than
+    MIN_CONTACT_FRAMES dropped."""
+    c = (heights_above_floor < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+    for k in range(c.shape[1]):
+        col = c[:, k]
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a < MIN_CONTACT_FRAMES:
+                col[a:b] = False
+    return c
+
+
+def find_ground(joints: np.ndarray, fps: float, rest_joints: np.ndarray, vertices=None,
+                pitch_deg: float = 0.0, roll_deg: float = 0.0) -> Ground:
+    """Camera-frame joints (F, 24, 3) -> the floor below them and the feet's contacts."""
+    up = camera_up(pitch_deg, roll_deg)
+    clearance = sole_clearance(rest_joints, vertices)
+    h = sole_heights(joints, up, clearance)
+    floor = float(np.percentile(h.min(1), FLOOR_PERCENTILE)) if len(h) else -1.5
+    contacts = detect_contacts(h - floor, foot_speed(joints, up, fps))
+    if contacts.any():                       # the floor where the feet stand, not where they pass
+        floor = float(np.median(h[contacts]))
+        contacts = detect_contacts(h - floor, foot_speed(joints, up, fps))
+    return Ground(up, -floor, contacts, pitch_deg, roll_deg)
+
+
+def contact_targets(joints: np.ndarray, ground: Ground, clearance: np.ndarray) -> np.ndarray:
+    """(F, 2, 2, 3) where each foot's ankle and ball should be while it is in contact (NaN
+    elsewhere): over each run of contact frames, its mean place across the floor, at its
+    rest height above the floor, so a planted foot neither slides nor sinks."""
+    up = ground.up
+    floor = -ground.camera_height
+    F = len(joints)
+    out = np.full((F, 2, 2, 3), np.nan)
+    idx = np.array(FOOT_JOINTS)
+    for k in range(2):
+        col = ground.contacts[:, k]
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            p = joints[a:b, idx[k]].mean(0)                                 # (2, 3) mean ankle, ball
+            flat = p - (p @ up)[:, None] * up
+            out[a:b, k] = flat + (floor + clearance[k])[:, None] * up
+    return out

@@ -1,0 +1,66 @@
+"""The floor under a capture, the feet's contacts, the world frame, and E_contact."""
+import numpy as np
+
+from core.calibration import camera_up
+from core.grounding import find_ground, sole_clearance, sole_heights
+from core.kinematics import forward_kinematics
+from core.metrics import contact_scores, floor_penetration, foot_skating
+from core.rotations import axis_angle_to_matrix
+from core.skeleton import JOINT_INDEX
+
+
+def _walk_in_place(template, frames=180, fps=60.0):
+    """Feet that alternate: each planted for half a second, then lifted 12 cm, in a Y-up
+    world whose floor is y = 0; the body 3.5 m in front of a camera 1.4 m up."""
+    t = np.arange(frames) / fps
+    aa = np.zeros((frames, 24, 3))
+    lift_l = np.clip(np.sin(2 * np.pi * t), 0, None)
+    lift_r = np.clip(-np.sin(2 * np.pi * t), 0, None)
+    aa[:, JOINT_INDEX["left_hip"], 0] = -0.6 * lift_l
+    aa[:, JOINT_INDEX["left_knee"], 0] = 1.2 * lift_l
+    aa[:, JOINT_INDEX["right_hip"], 0] = -0.6 * lift_r
+    aa[:, JOINT_INDEX["right_knee"], 0] = 1.2 * lift_r
+    local = axis_angle_to_matrix(aa)
+    rest = template.rest_joints
+    clearance = sole_clearance(rest, template.vertices)
+    _, J = forward_kinematics(local, rest)
+    h = sole_heights(J, np.array([0.0, 1.0, 0.0]), clearance)
+    J = J - [0.0, h.min(), 0.0] + [0.0, 0.0, -3.5]            # the lower sole on the floor
+    return J, fps, clearance
+
+
+def _to_camera(J_world, pitch_deg, height):
+    from core.calibration import camera_from_world_tilt
+    R = camera_from_world_tilt(pitch_deg, 0.0) @ np.diag([1.0, -1.0, -1.0])
+    return (J_world - [0.0, height, 0.0]) @ R.T
+
+
+def test_the_floor_and_camera_height_are_found_under_a_tilted_camera(template):
+    J, fps, clearance = _walk_in_place(template)
+    cam = _to_camera(J, 8.0, 1.4)
+    ground = find_ground(cam, fps, template.rest_joints, template.vertices, pitch_deg=8.0)
+    assert abs(ground.camera_height - 1.4) < 0.01, ground.camera_height
+    world = ground.extrinsics().to_world(cam)
+    np.testing.assert_allclose(world, J - [0.0, 0.0, 0.0] + (world - J).mean((0, 1)), atol=1e-6)  # a rigid shift
+    assert abs((world - J).mean((0, 1))[1]) < 0.01                           # ... across the floor only
+    assert floor_penetration(world, clearance) < 1.0
+    np.testing.assert_allclose(ground.up, camera_up(8.0, 0.0))
+
+
+def test_contacts_are_the_planted_frames(template):
+    J, fps, clearance = _walk_in_place(template)
+    ground = find_ground(_to_camera(J, 0.0, 1.4), fps, template.rest_joints, template.vertices)
+    h = sole_heights(J, np.array([0.0, 1.0, 0.0]), clearance)
+    truth = h < 0.01                                           # the sole on the floor
+    precision, recall = contact_scores(ground.contacts, truth)
+    assert precision > 75 and recall > 95, (precision, recall)     # a foot just lifting counts
+
+
+def test_foot_skating_counts_a_sliding_planted_foot(template):
+    J, _, clearance = _walk_in_place(template)
+    contacts = np.ones((len(J), 2), bool)
+    assert foot_skating(J, contacts) < 30.0                    # lifting feet move, planted ones do not
+    planted = sole_heights(J, np.array([0.0, 1.0, 0.0]), clearance) < 0.005
+    assert foot_skating(J, planted) < 0.5
+    slide = J + np.arange(len(J))[:, None, None] * [0.002, 0.0, 0.0]   # 2 mm per frame
+    assert abs(foot_skating(slide, planted) - 2.0) < 0.5
