@@ -117,12 +117,23 @@ def in_world(motion: Motion, ext) -> Motion:
     return Motion(rots, trans, motion.fps, motion.rest_joints, "world", dict(motion.meta))
 
 
-def standing_camera(motion: Motion):
-    """Extrinsics that put a camera-frame Motion on a floor: a level camera at the
-    world's vertical axis, lifted so the lowest foot point of the take is at y = 0.
+def standing_camera(motion: Motion, frame: str = "world"):
+    """Extrinsics (world -> camera) that place a camera-frame Motion in a Y-up world.
 
-    One camera cannot see the floor's tilt, so the camera is taken as level."""
+    frame 'world': where the capture found the floor (meta ground_*: core.grounding; the
+    camera tilted by the calibration's pitch and roll, the floor at y = 0); for motions
+    without it, a level camera lifted so the take's lowest foot point is at y = 0.
+    frame 'camera': the camera at the origin, level, the motion as it saw it (no floor)."""
     from .camera import level_camera
+    if frame == "camera":
+        return level_camera(0.0)
+    if frame != "world":
+        raise ValueError("frame must be 'world' or 'camera'")
+    if "ground_camera_height_m" in motion.meta:
+        from .grounding import world_extrinsics
+        m = motion.meta
+        return world_extrinsics(float(m["ground_pitch_deg"]), float(m["ground_roll_deg"]),
+                                float(m["ground_camera_height_m"]))
     feet = [JOINT_NAMES.index(n) for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
     lowest = float(np.min(level_camera(0.0).to_world(motion.joints[:, feet])[..., 1]))   # camera at y = 0
     return level_camera(-lowest)

@@ -40,6 +40,9 @@ def build_parser():
     p.add_argument("--mode", choices=("offline", "streaming"), default="offline")
     p.add_argument("--name", help="action name (default: the take folder's name)")
     p.add_argument("--frame-start", type=int, default=1)
+    p.add_argument("--frame", choices=("world", "camera"), default="world",
+                   help="world: the motion on the floor the capture found (up from the IMUs' gravity); "
+                        "camera: as the camera saw it, the camera at the origin")
     p.add_argument("--motion", help="also write the captured Motion (.npz)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     return ap
@@ -99,7 +102,8 @@ def capture_to_blend(args) -> dict:
     for note in result.notes:
         print(f"  {note}")
     name = args.name or take.root.resolve().name
-    s = shot.build_shot(context, result, name, take.video, rig, args.frame_start, bone_map=bone_map, body=body)
+    s = shot.build_shot(context, result, name, take.video, rig, args.frame_start, bone_map=bone_map, body=body,
+                        frame=args.frame)
     for line in (s.bake.messages()[1:] if args.character else ()):
         print(f"  {line}")
     if args.motion:

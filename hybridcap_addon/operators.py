@@ -362,7 +362,7 @@ def _placed_take(context):
     from . import shot
     take = _load_take(context)
     kp, intr = _take_view(take)
-    ext, world = shot.world_view(_motion(context))
+    ext, world = shot.world_view(_motion(context), _settings(context).bake_frame)
     cam, _ = shot.place_camera(context, intr, ext, len(world), world.fps, take.video,
                                _settings(context).frame_start)
     return take, kp, intr, ext, world, cam

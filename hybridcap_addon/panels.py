@@ -100,6 +100,7 @@ class HYBRIDCAP_PT_bake(_Panel, bpy.types.Panel):
         layout, s = self.layout, context.scene.hybridcap
         layout.prop(s, "action_name")
         layout.prop(s, "frame_start")
+        layout.prop(s, "bake_frame")
         layout.prop(s, "bone_map")
         if s.bone_map == "CUSTOM":
             layout.prop(s, "bone_map_file")

@@ -37,6 +37,9 @@ class HybridCapSettings(bpy.types.PropertyGroup):
     motion_path: StringProperty(name="Motion", subtype="FILE_PATH", description="The captured motion (.npz)")
     action_name: StringProperty(name="Action", description="Name of the new action (default: the take's name)")
     frame_start: IntProperty(name="Start Frame", default=1, description="Scene frame of the motion's first frame")
+    bake_frame: EnumProperty(name="Place", items=(
+        ("world", "On the Floor", "The motion on the floor the capture found (up from the IMUs' gravity)"),
+        ("camera", "Camera Frame", "The motion as the camera saw it, the camera at the origin")), default="world")
     bone_map: EnumProperty(name="Bone Map", items=BONE_MAP_ITEMS,
                            description="Which bone of the armature plays each joint")
     bone_map_file: StringProperty(name="Bone Map File", subtype="FILE_PATH",

@@ -26,9 +26,11 @@ class Shot:
     extrinsics: object
 
 
-def world_view(motion_cam):
-    """A camera-frame Motion on a floor: (extrinsics world -> camera, world Motion)."""
-    ext = standing_camera(motion_cam)
+def world_view(motion_cam, frame="world"):
+    """A camera-frame Motion placed in the scene: (extrinsics world -> camera, world Motion).
+    frame 'world': on the floor the capture found; 'camera': as the camera saw it, the camera
+    at the origin (core.motion.standing_camera)."""
+    ext = standing_camera(motion_cam, frame)
     return ext, in_world(motion_cam, ext)
 
 
@@ -58,11 +60,13 @@ def add_preview(context, kp, intr, ext, world, frame_start=1, body=None, name="H
                                  markers, frame_start, name=name)
 
 
-def build_shot(context, result, name, video=None, rig=None, frame_start=1, bone_map=None, body=None):
+def build_shot(context, result, name, video=None, rig=None, frame_start=1, bone_map=None, body=None,
+               frame="world"):
     """Scene, rig (the template body unless `rig` is given), bake and preview for a CaptureResult.
 
-    body: the Template the capture ran with (for the solved markers); default the shipped one."""
-    ext, world = world_view(result.motion)
+    body: the Template the capture ran with (for the solved markers); default the shipped one.
+    frame: 'world' (the motion on the floor the capture found) or 'camera' (see world_view)."""
+    ext, world = world_view(result.motion, frame)
     cam, clip = place_camera(context, result.intrinsics, ext, len(world), world.fps, video, frame_start)
     mesh = None
     if rig is None:
