@@ -64,3 +64,22 @@ def test_foot_skating_counts_a_sliding_planted_foot(template):
     assert foot_skating(J, planted) < 0.5
     slide = J + np.arange(len(J))[:, None, None] * [0.002, 0.0, 0.0]   # 2 mm per frame
     assert abs(foot_skating(slide, planted) - 2.0) < 0.5
+
+
+def test_a_capture_keeps_its_floor_in_the_motion_file_and_the_shot_stands_on_it(template, tmp_path):
+    from core.motion import Motion, load_motion, standing_camera
+    J, fps, _ = _walk_in_place(template)
+    cam = _to_camera(J, 6.0, 1.3)
+    ground = find_ground(cam, fps, template.rest_joints, template.vertices, pitch_deg=6.0)
+    local = np.tile(np.eye(3), (len(J), 24, 1, 1))
+    motion = Motion(local, np.zeros((len(J), 3)), fps, template.rest_joints, "camera", ground.meta())
+    motion.save(tmp_path / "m.npz")
+    ext = standing_camera(load_motion(tmp_path / "m.npz"))
+    np.testing.assert_allclose(ext.R, ground.extrinsics().R, atol=1e-9)
+    np.testing.assert_allclose(ext.t, ground.extrinsics().t, atol=1e-6)
+    assert abs(ext.to_world(np.zeros(3))[1] - 1.3) < 0.01              # the camera 1.3 m above the floor
+    np.testing.assert_allclose(standing_camera(motion, "camera").R, np.diag([1.0, -1.0, -1.0]))
+    np.testing.assert_allclose(standing_camera(motion, "camera").t, 0.0)
+    import pytest
+    with pytest.raises(ValueError, match="world' or 'camera"):
+        standing_camera(motion, "floor")
