@@ -317,7 +317,8 @@ def main(argv=None) -> int:
                 + (f"; missing (rows left out): {', '.join(missing)}" if missing else "") + ".",
                 "All figures are on synthetic data or rendered takes of the CC0 template body, not the paper's "
                 "real HCM captures; MPJPE is root aligned. The calibration on rendered takes, against their "
-                "truth: [calibration_evaluation.md](calibration_evaluation.md).", ""]
+                "truth: [calibration_evaluation.md](calibration_evaluation.md); the root, the floor and the "
+                "feet: [evaluation_grounding.md](evaluation_grounding.md).", ""]
     all_results = {}
     if args.data.exists():
         seqs = []
