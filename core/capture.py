@@ -218,10 +218,26 @@ def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") 
                         inputs.keypoints.marker_set)
 
 
-def ground_of(joints: np.ndarray, body, fps: float, calibration: Calibration) -> Ground:
-    """core.grounding.find_ground for camera-frame joints of `body`, up from the calibration."""
-    return find_ground(joints, fps, body.rest_joints, getattr(body, "vertices", None),
-                       calibration.pitch_deg, calibration.roll_deg)
+def shin_accelerations(inputs: TakeInputs, frames: int | None = None) -> np.ndarray | None:
+    """(F, 2) the left and right lower-leg IMUs' acceleration magnitudes (NaN where
+    unobserved), or None when the take has no IMU on a lower leg."""
+    sites = ("left_lower_leg", "right_lower_leg")
+    if not any(s in inputs.sites for s in sites):
+        return None
+    out = np.full((inputs.frames, 2), np.nan)
+    for k, s in enumerate(sites):
+        if s in inputs.sites:
+            n = inputs.sites.index(s)
+            out[:, k] = np.where(inputs.imu.observed[:, n], np.linalg.norm(inputs.accelerations[:, n], axis=1), np.nan)
+    return out[:frames]
+
+
+def ground_of(joints: np.ndarray, inputs: TakeInputs) -> Ground:
+    """core.grounding.find_ground for a take's camera-frame joints: up from its calibration,
+    the lower-leg IMUs' stillness as a contact cue."""
+    body, calibration = inputs.body, inputs.calibration
+    return find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None),
+                       calibration.pitch_deg, calibration.roll_deg, shin_accelerations(inputs, len(joints)))
 
 
 def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray,
@@ -266,7 +282,7 @@ def run_refiner(out: NetworkOutput, root: np.ndarray, inputs: TakeInputs, config
     """Stage 4: refine_motion on a take's inputs, every IMU of the take observed as recorded;
     offline, the feet held where ground_of the network's motion finds them planted."""
     if ground is None and mode == "offline":
-        ground = ground_of(out.fk_joints + root[:, None], inputs.body, inputs.fps, inputs.calibration)
+        ground = ground_of(out.fk_joints + root[:, None], inputs)
     return refine_motion(out, root, inputs.canonical, inputs.confidence, inputs.orientations, inputs.accelerations,
                          inputs.imu.observed, inputs.sites, inputs.body, config, mode, progress,
                          inputs.keypoints.marker_set, ground)
@@ -304,7 +320,7 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)
                   if not imu.observed[:, n].all()}
     kp = inputs.keypoints
-    ground = ground_of(motion.joints, inputs.body, inputs.fps, inputs.calibration)
+    ground = ground_of(motion.joints, inputs)
     motion.meta.update(ground.meta())
     notes = inputs.notes + [ground.describe()]
     return CaptureResult(motion, net_motion, inputs.frames, np.flatnonzero(~kp.detected).tolist(), unobserved,

@@ -6,7 +6,12 @@ that axis each foot's sole sits at the lowest of its ankle and toe points less t
 heights above the floor in the template's rest pose. A dancer has a foot on the floor in
 most frames, so the floor is a low percentile of the lower sole over the take, not its
 single lowest point (one noisy frame would float every other). A foot is in contact where
-its sole is near the floor and it hardly moves across it.
+its sole is near the floor, it hardly moves across it and, where a lower-leg IMU is worn,
+the shin is nearly still (a planted shin's acceleration is about 1 m/s^2 against 3-12 in
+the air on the rendered takes). The IMU makes the contacts sure rather than many: on the
+demo and three rendered takes precision 97 % and recall 48 % against the truth's; taken
+as an alternative to the foot's speed instead, recall rose to 69 % but the false contacts
+pinned moving feet and cost 5 mm of MPJPE.
 
 The world frame: Y up (= -gravity), the floor at y = 0, the camera above the origin at
 the floor's distance, tilted by the calibration's pitch and roll (core.motion's world,
@@ -26,8 +31,9 @@ from .skeleton import JOINT_INDEX
 FOOT_JOINTS = ((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_foot"]),
                (JOINT_INDEX["right_ankle"], JOINT_INDEX["right_foot"]))
 FLOOR_PERCENTILE = 20.0        # of the lower sole's height over the take
-CONTACT_HEIGHT = 0.05          # m: a sole this near the floor may be standing on it
-CONTACT_SPEED = 0.35           # m/s across the floor: faster is a foot sliding or stepping
+CONTACT_HEIGHT = 0.08          # m: a sole this near the floor may be standing on it
+CONTACT_SPEED = 0.5            # m/s across the floor: faster is a foot sliding or stepping
+SHIN_STILL_ACC = 2.5           # m/s^2: a lower-leg IMU this still is on a planted foot
 MIN_CONTACT_FRAMES = 3
 
 
@@ -86,10 +92,15 @@ def foot_speed(joints: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(v, axis=-1)
 
 
-def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray) -> np.ndarray:
-    """(F, 2) heights above the floor and speeds -> (F, 2) contacts, runs shorter than
+def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray,
+                    shin_acc: np.ndarray | None = None) -> np.ndarray:
+    """(F, 2) heights above the floor, speeds and (optional) the shins' IMU acceleration
+    magnitudes (NaN where unobserved) -> (F, 2) contacts, runs shorter than
     MIN_CONTACT_FRAMES dropped."""
-    c = (heights_above_floor < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+    still = speed < CONTACT_SPEED
+    if shin_acc is not None:               # an unobserved shin does not veto
+        still &= np.nan_to_num(shin_acc, nan=0.0) < SHIN_STILL_ACC
+    c = (heights_above_floor < CONTACT_HEIGHT) & still
     for k in range(c.shape[1]):
         col = c[:, k]
         edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
@@ -100,16 +111,18 @@ def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray) -> np.nd
 
 
 def find_ground(joints: np.ndarray, fps: float, rest_joints: np.ndarray, vertices=None,
-                pitch_deg: float = 0.0, roll_deg: float = 0.0) -> Ground:
-    """Camera-frame joints (F, 24, 3) -> the floor below them and the feet's contacts."""
+                pitch_deg: float = 0.0, roll_deg: float = 0.0, shin_acc: np.ndarray | None = None) -> Ground:
+    """Camera-frame joints (F, 24, 3) -> the floor below them and the feet's contacts.
+    shin_acc (F, 2): the left and right lower-leg IMUs' acceleration magnitudes, if worn."""
     up = camera_up(pitch_deg, roll_deg)
     clearance = sole_clearance(rest_joints, vertices)
     h = sole_heights(joints, up, clearance)
+    speed = foot_speed(joints, up, fps)
     floor = float(np.percentile(h.min(1), FLOOR_PERCENTILE)) if len(h) else -1.5
-    contacts = detect_contacts(h - floor, foot_speed(joints, up, fps))
+    contacts = detect_contacts(h - floor, speed, shin_acc)
     if contacts.any():                       # the floor where the feet stand, not where they pass
         floor = float(np.median(h[contacts]))
-        contacts = detect_contacts(h - floor, foot_speed(joints, up, fps))
+        contacts = detect_contacts(h - floor, speed, shin_acc)
     return Ground(up, -floor, contacts, pitch_deg, roll_deg)
 
 

@@ -83,3 +83,15 @@ def test_a_capture_keeps_its_floor_in_the_motion_file_and_the_shot_stands_on_it(
     import pytest
     with pytest.raises(ValueError, match="world' or 'camera"):
         standing_camera(motion, "floor")
+
+
+def test_a_moving_shin_vetoes_a_contact_and_an_unobserved_one_does_not():
+    from core.grounding import detect_contacts
+    h = np.full((10, 2), 0.01)
+    speed = np.full((10, 2), 0.1)
+    shin = np.full((10, 2), 0.8)
+    shin[:, 0] = 6.0                                  # the left shin swings: not planted
+    shin[:, 1] = np.nan                               # the right one has no data: geometry decides
+    c = detect_contacts(h, speed, shin)
+    assert not c[:, 0].any() and c[:, 1].all()
+    assert detect_contacts(h, speed).all()

@@ -28,7 +28,7 @@ import numpy as np
 from core.acceleration import second_difference
 from core.calibration import tilt_from_up
 from core.capture import ground_of, load_inputs, refine_motion, run_network, solve_pelvis
-from core.grounding import find_ground, sole_clearance
+from core.grounding import find_ground, foot_speed, sole_clearance, sole_heights
 from core.kinematics import forward_kinematics
 from core.metrics import contact_scores, floor_penetration, foot_skating, summary
 from core.motion import Motion, in_world, load_motion, standing_camera
@@ -41,12 +41,21 @@ from core.take import load_take
 UP = np.array([0.0, 1.0, 0.0])
 
 
+# The truth's contacts by a fixed rule (not the detector's thresholds, which may change): the
+# true sole within 5 cm of the floor its feet stand on, moving under 0.35 m/s.
+TRUTH_CONTACT_HEIGHT, TRUTH_CONTACT_SPEED = 0.05, 0.35
+
+
 def true_ground(take_dir: Path, truth: np.ndarray, fps: float, body):
     """core.grounding on the truth, with the render camera's true pitch and roll: the floor
-    the true feet stand on (the clips keep their soles a few cm above the render's y = 0)."""
+    the true feet stand on (the clips keep their soles a few cm above the render's y = 0)
+    and the contacts by the fixed rule above."""
     g = json.loads((take_dir / "gt.json").read_text())
     pitch, roll = tilt_from_up(np.array(g["camera_R"]) @ UP)
-    return find_ground(truth, fps, body.rest_joints, body.vertices, pitch, roll)
+    ground = find_ground(truth, fps, body.rest_joints, body.vertices, pitch, roll)
+    h = sole_heights(truth, ground.up, sole_clearance(body.rest_joints, body.vertices)) + ground.camera_height
+    contacts = (h < TRUTH_CONTACT_HEIGHT) & (foot_speed(truth, ground.up, fps) < TRUTH_CONTACT_SPEED)
+    return replace(ground, contacts=contacts)
 
 
 def score(J: np.ndarray, world: np.ndarray, truth: np.ndarray, truth_w: np.ndarray, fps: float,
@@ -89,16 +98,16 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     J = forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
     m_cam = Motion(local, root - body.rest_joints[0], fps, body.rest_joints, "camera")
     world = in_world(m_cam, standing_camera(m_cam)).joints
-    ground = ground_of(J, body, fps, inputs.calibration)
+    ground = ground_of(J, inputs)
     sl = slice(first, n)
     rows["before"] = score(J[sl], world[sl], truth[sl], truth_w[sl], fps, clearance, true_contacts[sl],
                            ground.contacts[sl])
     # after: as shipped
     root1 = solve_pelvis(out, inputs)
-    ground0 = ground_of(out.fk_joints + root1[:, None], body, fps, inputs.calibration)
+    ground0 = ground_of(out.fk_joints + root1[:, None], inputs)
     local, root = refine_motion(out, root1, *args, cfg, "offline", ground=ground0)
     J = forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
-    ground = ground_of(J, body, fps, inputs.calibration)
+    ground = ground_of(J, inputs)
     world = ground.extrinsics().to_world(J)
     rows["after"] = score(J[sl], world[sl], truth[sl], truth_w[sl], fps, clearance, true_contacts[sl],
                           ground.contacts[sl])
