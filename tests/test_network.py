@@ -119,3 +119,30 @@ def test_a_few_steps_lower_the_loss(template, tmp_path):
         loss.backward()
         opt.step()
     assert float(loss) < 0.6 * first, (first, float(loss))
+
+
+def test_a_run_starts_from_init_from_and_refuses_another_shape(template, tmp_path):
+    """Fine-tuning: a new run's first epoch starts from the checkpoint's weights."""
+    from core.motion import Motion
+    from training.dataset import GenerationConfig, generate
+    from training.train import TrainConfig, train
+    rng = np.random.default_rng(0)
+    local = random_local_rotations(rng, 60, max_angle=0.3)
+    clips = [("c", Motion(local, np.tile([0.0, 0.9, 0.0], (60, 1)), 60.0, template.rest_joints))]
+    generate(clips, tmp_path / "d", GenerationConfig(seq_len=40, stride=20, views=1, copies=1, per_shard=4))
+    net = {"hidden": 16, "layers": 1, "dropout": 0.0}
+    base = dict(train_data=str(tmp_path / "d"), val_data=str(tmp_path / "d"), net=net, phases=[["all", 1]],
+                batch_size=2, seq_len=40, max_steps_per_epoch=1, val_sequences=1)
+    train(TrainConfig(out=str(tmp_path / "a"), **{**base, "lr": 0.05}))
+    start = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
+    train(TrainConfig(out=str(tmp_path / "b"), init_from=str(tmp_path / "a" / "checkpoint.pt"),
+                      **{**base, "lr": 0.0}))                                  # lr 0: the weights stay
+    after = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    for k, v in start["model"].items():
+        torch.testing.assert_close(after["model"][k], v)
+    train(TrainConfig(out=str(tmp_path / "fresh"), **{**base, "lr": 0.0}))        # without it: the seed's weights
+    fresh = torch.load(tmp_path / "fresh" / "checkpoint.pt", weights_only=False)
+    assert any(not torch.allclose(fresh["model"][k], v) for k, v in start["model"].items())
+    with pytest.raises(ValueError, match="the config asks for"):
+        train(TrainConfig(out=str(tmp_path / "c"), init_from=str(tmp_path / "a" / "checkpoint.pt"),
+                          **{**base, "net": {**net, "hidden": 8}}))

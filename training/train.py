@@ -50,6 +50,9 @@ class TrainConfig:
     # GenerationConfig fields the training data is generated with (python -m training.generate
     # --config reads this section of a training config); {} for the defaults.
     generation: dict = field(default_factory=dict)
+    # A checkpoint (e.g. training/checkpoints/capture_cameras.pt) whose weights a new run
+    # starts from: fine-tuning on new data. Its network shape must match `net`.
+    init_from: str = ""
 
     @classmethod
     def load(cls, path) -> "TrainConfig":
@@ -107,6 +110,11 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict:
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
         start_epoch = ckpt["epoch"] + 1
+    elif cfg.init_from:
+        init = torch.load(cfg.init_from, weights_only=False)
+        if init.get("net") and init["net"] != net_cfg.to_dict():
+            raise ValueError(f"{cfg.init_from}: a network {init['net']}, the config asks for {net_cfg.to_dict()}")
+        model.load_state_dict(init["model"])
     if rank == 0:
         (out / "config.json").write_text(json.dumps({**cfg.__dict__, "net": net_cfg.to_dict()}, indent=2))
     steps_total = read_index(cfg.train_data)["sequences"] // (cfg.batch_size * world) + 1
