@@ -10,7 +10,10 @@ from its 2D keypoint, one segment at a time:
   tilt), placed by the closed-form root solve (core.root_solve) on the torso's
   keypoints;
 - elbow, wrist, knee and ankle lie on their keypoint's viewing ray at the
-  bone's length from the joint above (a quadratic in depth). Its two roots
+  bone's length from the joint above (a quadratic in depth); where the
+  marker sits off its joint (the detector marker model, core.markers), the
+  marker lies on the ray, its offset turned with the limb as lifted (three
+  passes). Its two roots
   mirror about the ray's closest point. Elbow, wrist and knee flex in front of
   the joint above, the ankle behind it (elbows and hips flex forwards, knees
   backwards): a root leaning the other way is rejected; when both lean the
@@ -83,20 +86,33 @@ def estimate_held_pose(pose: str, canonical_kp: np.ndarray, confidence: np.ndarr
     torso = np.array([lm in TORSO_LANDMARKS for lm in marker_set.landmarks])
     conf = np.where(torso, confidence, 0.0)
     root = solve_root(markers[None], canonical_kp[None], conf[None], fallback=np.array([[0.0, 0.0, 4.0]]))[0]
-    joints = J_cam - J_cam[0] + root
     keypoint_of = {lm: i for i, lm in enumerate(marker_set.landmarks)}
     forward = R_bc @ np.array([0.0, 0.0, 1.0])
-    seen = np.zeros(len(JOINT_NAMES), dtype=bool)
-    for name in LIFTED:
-        j, p = JOINT_INDEX[name], PARENTS[JOINT_INDEX[name]]
-        k = keypoint_of.get(name)
-        if k is None or confidence[k] < MIN_CONFIDENCE:
-            joints[j] = joints[p] + (J_cam[j] - J_cam[p])     # unseen: the canonical bone from its lifted parent
-            continue
-        length = float(np.linalg.norm(J_cam[j] - J_cam[p]))
-        side = forward if name in FLEX_FORWARD else -forward
-        joints[j] = _ray_point(np.append(canonical_kp[k], 1.0), joints[p], length, side)
-        seen[j] = True
+    # A keypoint sits off its joint by the marker's offset (the detector marker model, core.markers):
+    # that point, not the joint, lies on the ray. The offset turns with the lifted bones, so the
+    # lifting is repeated with the limbs' orientations of the pass before.
+    delta = {name: marker_set.offsets[k] - (rest_joints[JOINT_INDEX[name]] - rest_joints[marker_set.joints[k]])
+             for name, k in keypoint_of.items() if name in LIFTED}
+    rots = G_cam.copy()
+    for _ in range(3 if any(np.any(d) for d in delta.values()) else 1):
+        joints = J_cam - J_cam[0] + root
+        seen = np.zeros(len(JOINT_NAMES), dtype=bool)
+        for name in LIFTED:
+            j, p = JOINT_INDEX[name], PARENTS[JOINT_INDEX[name]]
+            k = keypoint_of.get(name)
+            if k is None or confidence[k] < MIN_CONFIDENCE:
+                joints[j] = joints[p] + (J_cam[j] - J_cam[p])     # unseen: the canonical bone from its lifted parent
+                continue
+            length = float(np.linalg.norm(J_cam[j] - J_cam[p]))
+            side = forward if name in FLEX_FORWARD else -forward
+            o = rots[marker_set.joints[k]] @ delta[name]
+            joints[j] = _ray_point(np.append(canonical_kp[k], 1.0), joints[p] + o, length, side) - o
+            seen[j] = True
+        for name in ("left_elbow", "right_elbow", "left_knee", "right_knee"):
+            j = JOINT_INDEX[name]
+            c = JOINT_INDEX[BONE_CHILD[name]]
+            turn = rotation_between_vectors(J_cam[c] - J_cam[j], joints[c] - joints[j])
+            rots[j], rots[c] = turn @ G_cam[j], turn @ G_cam[c]      # the hand and foot go with their limb
     bones, lifted = [], []
     for b in site_bones:
         child = BONE_CHILD.get(JOINT_NAMES[b])

@@ -283,13 +283,16 @@ def _standing_vertical(markers, canonical_kp: np.ndarray, confidence: np.ndarray
 
 def _limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
     """Each sensor bone's limb direction in its own frame (its rest direction: bone frames are
-    the identity at rest); NaN where the keypoints do not show the limb."""
+    the identity at rest) as the keypoints show it: from the bone's keypoint to its child's,
+    where the markers put them (the detector marker model's offsets, core.markers); NaN
+    where the keypoints do not show the limb."""
+    at_rest = markers.positions(np.tile(np.eye(3), (len(rest_joints), 1, 1)), rest_joints)
     out = []
     for seg, b in zip(_limb_segments(markers, sites), sites.bones):
         if seg is None:
             out.append(np.full(3, np.nan))
         else:
-            d = rest_joints[markers.joints[seg[1]]] - rest_joints[b]
+            d = at_rest[seg[1]] - at_rest[seg[0]]
             out.append(d / np.linalg.norm(d))
     return np.stack(out)
 
