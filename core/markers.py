@@ -5,15 +5,33 @@ rest positions (T-pose) come from the template body (core.template): joints
 where a keypoint is a joint, mesh points where it is on the surface (face,
 heels, toes, knuckles). A landmark's offset from its joint, in the joint's
 rest frame, moves with that joint's global rotation.
+
+A detector does not put its keypoints exactly on those landmarks: MediaPipe's
+BlazePose torso is shorter and narrower (shoulders and hips about 1 % of the
+person's height inwards, hips up, shoulders down), its knees and nose higher. Its
+*detector marker model* (core/data/detector_markers.json, fitted on renders by
+training/calibrate_noise.py) adds to each BlazePose keypoint's offset a constant
+delta in its joint's frame, so that the markers are where the detector sees the
+landmarks. The shoulders' and hips' deltas turn with the torso (the collar, the
+pelvis) rather than with the upper arm or thigh: those keypoints are attached to
+that parent joint, at the landmark joint's rest offset plus the delta (exact: the
+child joint is where its parent's rotation puts that offset). build_marker_set
+applies the model by default, so everything that takes its markers from
+Template.marker_set (the refiner, the root solve, calibration, the training data)
+uses it; detector_model=False gives the landmarks themselves. The OpenPose sets
+have no model.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
 from .kinematics import attached_points
-from .skeleton import JOINT_INDEX
+from .skeleton import JOINT_INDEX, PARENTS
 
 # landmark -> the joint it moves with. Joint names are landmarks too (offset 0).
 LANDMARK_JOINT = {
@@ -68,6 +86,34 @@ BLAZEPOSE_33 = (
 
 MARKER_SETS = {"body25": BODY_25, "coco18": COCO_18, "blazepose33": BLAZEPOSE_33}
 
+# Marker set -> its detector marker model (deltas per keypoint, metres, joint rest frame).
+DETECTOR_MODEL_PATH = Path(__file__).resolve().parent / "data" / "detector_markers.json"
+DETECTOR_MODELS = {"blazepose33": DETECTOR_MODEL_PATH}
+
+
+@lru_cache(maxsize=4)
+def _read_model(path: str) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+def load_detector_model(name: str) -> dict | None:
+    """Marker set `name`'s detector marker model ({'deltas': {keypoint: [x, y, z]}, 'frames':
+    {keypoint: joint}, ...}), None for a set without one."""
+    path = DETECTOR_MODELS.get(name)
+    if path is None:
+        return None
+    model = _read_model(str(path))
+    if model.get("marker_set") != name:
+        raise ValueError(f"{path}: a detector marker model of {model.get('marker_set')!r}, not {name!r}")
+    return model
+
+
+def detector_deltas(name: str, keypoints: tuple[str, ...]) -> np.ndarray:
+    """(M, 3) the detector marker model's deltas of marker set `name` (zeros without a model)."""
+    model = load_detector_model(name)
+    deltas = model["deltas"] if model else {}
+    return np.array([deltas.get(k, (0.0, 0.0, 0.0)) for k in keypoints], dtype=np.float64)
+
 
 def landmark_joint(landmark: str) -> int:
     return JOINT_INDEX[LANDMARK_JOINT.get(landmark, landmark)]
@@ -101,11 +147,15 @@ class MarkerSet:
         return np.array([self.keypoints.index(swap(k)) for k in self.keypoints])
 
 
-def build_marker_set(name: str, rest_joints: np.ndarray, landmark_positions: dict[str, np.ndarray]) -> MarkerSet:
+def build_marker_set(name: str, rest_joints: np.ndarray, landmark_positions: dict[str, np.ndarray],
+                     detector_model: bool = True) -> MarkerSet:
     """Marker set `name` ('body25', 'coco18', 'blazepose33') on a rest skeleton.
 
     landmark_positions maps surface landmark -> rest position (T-pose); joint
-    landmarks take the joint's own position."""
+    landmarks take the joint's own position. detector_model: add the detector
+    marker model's deltas (where the detector sees each landmark; DETECTOR_MODELS; the
+    same in metres on every body), re-attaching the keypoints its 'frames' name to
+    their joint's parent."""
     try:
         table = MARKER_SETS[name]
     except KeyError:
@@ -116,5 +166,16 @@ def build_marker_set(name: str, rest_joints: np.ndarray, landmark_positions: dic
         pos = landmark_positions[landmark] if landmark in LANDMARK_JOINT else rest_joints[j]
         joints.append(j)
         offsets.append(np.asarray(pos, dtype=np.float64) - rest_joints[j])
-    return MarkerSet(name, tuple(k for k, _ in table), tuple(l for _, l in table),
-                     np.array(joints), np.array(offsets))
+    keypoints = tuple(k for k, _ in table)
+    joints, offsets = np.array(joints), np.array(offsets)
+    model = load_detector_model(name) if detector_model else None
+    if model:
+        offsets = offsets + detector_deltas(name, keypoints)
+        for keypoint, frame in model.get("frames", {}).items():
+            m, parent = keypoints.index(keypoint), JOINT_INDEX[frame]
+            if PARENTS[joints[m]] != parent:
+                raise ValueError(f"detector marker model: {keypoint} can only turn with its joint's parent, "
+                                 f"not {frame}")
+            offsets[m] += rest_joints[joints[m]] - rest_joints[parent]
+            joints[m] = parent
+    return MarkerSet(name, keypoints, tuple(l for _, l in table), joints, offsets)

@@ -45,8 +45,10 @@ class Template:
                        sites={k: v * f for k, v in self.sites.items()},
                        source=f"{self.source} scaled x{f:.3f}")
 
-    def marker_set(self, name: str = "blazepose33") -> MarkerSet:
-        return build_marker_set(name, self.rest_joints, self.landmarks)
+    def marker_set(self, name: str = "blazepose33", detector_model: bool = True) -> MarkerSet:
+        """The markers of a detector's layout on this body (core.markers.build_marker_set:
+        with the detector marker model; detector_model=False: the landmarks themselves)."""
+        return build_marker_set(name, self.rest_joints, self.landmarks, detector_model)
 
     def imu_sites(self, names=None) -> ImuSites:
         return build_imu_sites(subset(DEFAULT_SUBSET) if names is None else names,

@@ -41,7 +41,7 @@ def test_marker_sets_follow_detector_order(template, name, order):
 
 
 def test_markers_at_rest_and_in_motion(template, rng):
-    ms = template.marker_set("blazepose33")
+    ms = template.marker_set("blazepose33", detector_model=False)     # the landmarks themselves
     ident = np.tile(np.eye(3), (24, 1, 1))
     rest = ms.positions(ident, template.rest_joints)
     np.testing.assert_allclose(rest[ms.index("left_wrist")], template.rest_joints[JOINT_INDEX["left_wrist"]])

@@ -15,7 +15,7 @@ def _arm_behind_back():
 
 
 def test_arm_behind_torso_hides_exactly_that_arm(template):
-    ms = template.marker_set("blazepose33")
+    ms = template.marker_set("blazepose33", detector_model=False)     # the body's landmarks
     G, J = forward_kinematics(_arm_behind_back()[None], template.rest_joints)
     front = np.array([0.0, 0.6, 5.0])
     hidden = occluded(G, J, ms, template.rest_joints, front)[0]
@@ -32,7 +32,7 @@ def test_arm_behind_torso_hides_exactly_that_arm(template):
 
 def test_t_pose_from_the_front_hides_nothing(template):
     for name in ("blazepose33", "body25"):
-        ms = template.marker_set(name)
+        ms = template.marker_set(name, detector_model=False)
         G, J = forward_kinematics(canonical_pose("tpose")[None], template.rest_joints)
         assert not occluded(G, J, ms, template.rest_joints, np.array([0.0, 1.0, 4.0])).any()
         # Seen from 32 degrees to the left, the far ear slips behind the head, and only it.

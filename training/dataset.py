@@ -17,6 +17,7 @@ import numpy as np
 
 from core.camera import project
 from core.imu_sites import SITE_NAMES
+from core.markers import LANDMARK_JOINT, build_marker_set, landmark_joint
 from core.motion import Motion
 from core.skeleton import key_bone_lengths
 from core.template import load_template
@@ -32,7 +33,9 @@ FORMAT = 1
 
 class ScaledBody:
     """The template's markers and IMU sites on another skeleton (a synthetic performer):
-    offsets from their joints scale with the body's height (pelvis to head)."""
+    offsets from their joints scale with the body's height (pelvis to head). The markers
+    are built on this skeleton (core.markers.build_marker_set, with the detector marker
+    model: keypoints re-attached to a parent joint sit on this body's joint)."""
 
     def __init__(self, rest_joints: np.ndarray):
         template = load_template()
@@ -42,9 +45,11 @@ class ScaledBody:
                            np.linalg.norm(template.rest_joints[15] - template.rest_joints[0]))
         self._template = template
 
-    def marker_set(self, name: str = "blazepose33"):
-        ms = self._template.marker_set(name)
-        return type(ms)(ms.name, ms.keypoints, ms.landmarks, ms.joints, ms.offsets * self.scale)
+    def marker_set(self, name: str = "blazepose33", detector_model: bool = True):
+        t = self._template
+        landmarks = {lm: self.rest_joints[landmark_joint(lm)] + self.scale * (p - t.rest_joints[landmark_joint(lm)])
+                     for lm, p in t.landmarks.items() if lm in LANDMARK_JOINT}
+        return build_marker_set(name, self.rest_joints, landmarks, detector_model)
 
     def imu_sites(self, names=None):
         sites = self._template.imu_sites(names)
@@ -88,13 +93,14 @@ def make_sequence(motion: Motion, cfg: GenerationConfig, rng: np.random.Generato
     pick = rng.choice(len(all_views), size=cfg.views, replace=False)
     views = [all_views[i] for i in pick]
     body = ScaledBody(motion.rest_joints)
-    ms = body.marker_set(cfg.marker_set)
+    ms = body.marker_set(cfg.marker_set)                     # where the detector sees the keypoints
+    landmarks = body.marker_set(cfg.marker_set, detector_model=False)   # what the body hides
     sites = body.imu_sites(SITE_NAMES)
     knoise = KeypointNoise(**{**asdict(KeypointNoise.load()), **cfg.keypoint_noise})
     markers = ms.positions(G, J)
     px, conf, K, R, t = [], [], [], [], []
     for v in views:
-        hidden = occluded(G, J, ms, motion.rest_joints, v.ext.center)
+        hidden = occluded(G, J, landmarks, motion.rest_joints, v.ext.center)
         true_px, _ = project(v.ext.to_camera(markers), v.intr)
         p, c = apply_noise(true_px, hidden, v.intr.width, v.intr.height, ms.mirror_permutation(), rng, knoise)
         px.append(p)

@@ -5,7 +5,9 @@ Per keypoint: pixel noise proportional to the person's size in the image
 confident where the body hides the keypoint; occasional bursts of left/right
 swaps and of missed frames; keypoints outside the image get confidence 0.
 The parameters are fitted to MediaPipe on renders of the template body by
-training/calibrate_noise.py and stored in training/noise_model.json.
+training/calibrate_noise.py and stored in training/noise_model.json; the spread
+is measured around the detector marker model's markers (core.markers), so the
+detector's systematic offsets are in the markers, not in this noise.
 """
 from __future__ import annotations
 
