@@ -153,7 +153,7 @@ def test_generation_with_wider_motion_is_deterministic(template, tmp_path, rng):
         assert all(np.array_equal(sa[k], sb[k]) for k in sa)
 
 
-def test_wide_motion_config_turns_them_on_and_the_others_leave_them_off():
+def test_wide_motion_configs_turn_them_on_and_the_others_leave_them_off():
     import json
     from pathlib import Path
 
@@ -166,7 +166,10 @@ def test_wide_motion_config_turns_them_on_and_the_others_leave_them_off():
         {k: v for k, v in TrainConfig(**base).__dict__.items() if k not in ("generation", "train_data", "out")}
     on = GenerationConfig(**generation_fields(json.loads((configs / "wide_motion.json").read_text())))
     assert on.combine_prob > 0 and on.perturb_deg > 0 and on.lean_prob > 0 and on.squat_prob > 0 and on.turn_prob > 0
+    wide_data = {"wide_motion.json", "wide_finetune.json"}            # the wide set, trained or fine-tuned
+    tune = json.loads((configs / "wide_finetune.json").read_text())
+    assert tune["generation"] == json.loads((configs / "wide_motion.json").read_text())["generation"]
     for path in configs.rglob("*.json"):
-        if path.name != "wide_motion.json":
+        if path.name not in wide_data:
             off = GenerationConfig(**generation_fields(json.loads(path.read_text())))
             assert (off.combine_prob, off.perturb_deg, off.lean_prob, off.squat_prob, off.turn_prob) == (0, 0, 0, 0, 0)
