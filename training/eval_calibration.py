@@ -39,7 +39,8 @@ def _score(take_dir: Path, workers: int, weights=NETWORK_PATH) -> dict:
     return summary(result.motion.joints[first:n], gt.joints[first:n], gt.fps)
 
 
-def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only: bool = False) -> dict:
+def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only: bool = False,
+                  capture: bool = True) -> dict:
     truth = json.loads((take / "gt.json").read_text())
     R_true = np.array(truth["R_i2c"])
     pitch_true, roll_true = tilt_from_up(R_true @ UP_INERTIAL)
@@ -54,6 +55,8 @@ def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only
                 "s2b_deg": {s: float(np.degrees(angle_between(c.R_s2b[s], np.array(R))))
                             for s, R in truth["R_s2b"].items()},
                 "held_deviation_deg": c.held_deviation_deg, "warnings": len(c.warnings)}
+        if not capture:
+            return row
         if not exact_only:
             row["own"] = _score(own, workers, weights)
         exact = Path(tmp) / "exact"
@@ -65,6 +68,14 @@ def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only
     return row
 
 
+def _mm(row: dict, key: str) -> str:
+    return f"{row[key]['mpjpe_mm']:.1f}" if key in row else "-"
+
+
+def _mean_mm(rows: list[dict], key: str) -> str:
+    return f"{np.mean([r[key]['mpjpe_mm'] for r in rows]):.1f}" if all(key in r for r in rows) else "-"
+
+
 def markdown(rows: list[dict]) -> list[str]:
     lines = ["| take | varied | camera pitch / roll, true (deg) | used (deg) | R_I2C error (deg) | "
              "R_S2B error, max (deg) | MPJPE, own calibration (mm) | MPJPE, true calibration (mm) |",
@@ -72,14 +83,12 @@ def markdown(rows: list[dict]) -> list[str]:
     for r in rows:
         lines.append(f"| {r['take']} | {', '.join(r['conditions']) or 'none'} | {r['pitch_true']:+.1f} / "
                      f"{r['roll_true']:+.1f} | {r['pitch']:+.1f} / {r['roll']:+.1f} ({r['tilt_source']}) | "
-                     f"{r['i2c_deg']:.1f} | {max(r['s2b_deg'].values()):.1f} | {r['own']['mpjpe_mm']:.1f} | "
-                     f"{r['exact']['mpjpe_mm']:.1f} |")
+                     f"{r['i2c_deg']:.1f} | {max(r['s2b_deg'].values()):.1f} | {_mm(r, 'own')} | {_mm(r, 'exact')} |")
     if rows:
         mean = {k: np.mean([r[k] for r in rows]) for k in ("i2c_deg",)}
         lines.append(f"| mean of {len(rows)} | | | | {mean['i2c_deg']:.1f} | "
                      f"{np.mean([max(r['s2b_deg'].values()) for r in rows]):.1f} | "
-                     f"{np.mean([r['own']['mpjpe_mm'] for r in rows]):.1f} | "
-                     f"{np.mean([r['exact']['mpjpe_mm'] for r in rows]):.1f} |")
+                     f"{_mean_mm(rows, 'own')} | {_mean_mm(rows, 'exact')} |")
     return lines
 
 
@@ -91,17 +100,18 @@ def main(argv=None) -> int:
     ap.add_argument("--weights", type=Path, default=NETWORK_PATH, help="network weights (default: the shipped)")
     ap.add_argument("--exact-only", action="store_true", help="capture only with the true calibration "
                     "(to compare networks)")
+    ap.add_argument("--no-capture", action="store_true", help="the calibration against its truth only")
     args = ap.parse_args(argv)
     rows = []
     for take in args.takes:
         if not (take / "gt.json").exists():
             print(f"skipped {take}: no gt.json")
             continue
-        rows.append(evaluate_take(take, args.workers, args.weights, args.exact_only))
+        rows.append(evaluate_take(take, args.workers, args.weights, args.exact_only, not args.no_capture))
         r = rows[-1]
         own = f"MPJPE {r['own']['mpjpe_mm']:.1f} mm " if "own" in r else ""
-        print(f"{take.name}: R_I2C {r['i2c_deg']:.1f} deg, {own}(true calibration {r['exact']['mpjpe_mm']:.1f})",
-              flush=True)
+        exact = f"(true calibration {r['exact']['mpjpe_mm']:.1f})" if "exact" in r else ""
+        print(f"{take.name}: R_I2C {r['i2c_deg']:.1f} deg, {own}{exact}", flush=True)
     if not args.exact_only:
         print("\n".join(markdown(rows)))
     if args.json:
