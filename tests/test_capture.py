@@ -102,8 +102,9 @@ def test_openpose_layouts_capture_about_as_well_as_blazepose(tmp_path, template,
 
 
 @pytest.mark.xfail(strict=True, reason="issue 13: the network leans an upright torso towards the camera "
-                                       "(2026-12-17: neck 23 mm nearer than true from the network, 30 mm "
-                                       "refined; the refiner's own share, joint limits the truth exceeded, fixed)")
+                                       "(2026-12-17, with the detector marker model: neck 25 mm nearer than true "
+                                       "from the network, 21 mm refined; the refiner's own share, joint limits the "
+                                       "truth exceeded, fixed)")
 def test_an_upright_torso_is_captured_upright(tmp_path, template):
     """The demo take's dance with the torso held upright, exact keypoints and calibration: the
     neck's mean signed error relative to the pelvis along the camera axis within 15 mm."""
