@@ -81,6 +81,20 @@ class TakeInputs:
         """(F, N, 3) camera-frame accelerations (zero where unobserved)."""
         return np.where(self.imu.observed[..., None], self.calibration.accelerations(self.imu.acc), 0.0)
 
+    @cached_property
+    def shin_acceleration(self) -> np.ndarray | None:
+        """(F, 2) the left and right lower-leg IMUs' acceleration magnitudes (NaN where
+        unobserved), or None when the take has no IMU on a lower leg (core.grounding's cue)."""
+        sites = ("left_lower_leg", "right_lower_leg")
+        if not any(s in self.sites for s in sites):
+            return None
+        out = np.full((self.frames, 2), np.nan)
+        for k, s in enumerate(sites):
+            if s in self.sites:
+                n = self.sites.index(s)
+                out[:, k] = np.where(self.imu.observed[:, n], np.linalg.norm(self.accelerations[:, n], axis=1), np.nan)
+        return out
+
     def features(self, sites=None) -> np.ndarray:
         """The network's input (core.features) with the IMUs at `sites` (default all the take's)."""
         sites = self.sites if sites is None else tuple(sites)
@@ -218,26 +232,12 @@ def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") 
                         inputs.keypoints.marker_set)
 
 
-def shin_accelerations(inputs: TakeInputs, frames: int | None = None) -> np.ndarray | None:
-    """(F, 2) the left and right lower-leg IMUs' acceleration magnitudes (NaN where
-    unobserved), or None when the take has no IMU on a lower leg."""
-    sites = ("left_lower_leg", "right_lower_leg")
-    if not any(s in inputs.sites for s in sites):
-        return None
-    out = np.full((inputs.frames, 2), np.nan)
-    for k, s in enumerate(sites):
-        if s in inputs.sites:
-            n = inputs.sites.index(s)
-            out[:, k] = np.where(inputs.imu.observed[:, n], np.linalg.norm(inputs.accelerations[:, n], axis=1), np.nan)
-    return out[:frames]
-
-
 def ground_of(joints: np.ndarray, inputs: TakeInputs) -> Ground:
     """core.grounding.find_ground for a take's camera-frame joints: up from its calibration,
     the lower-leg IMUs' stillness as a contact cue."""
-    body, calibration = inputs.body, inputs.calibration
+    body, calibration, shin = inputs.body, inputs.calibration, inputs.shin_acceleration
     return find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None),
-                       calibration.pitch_deg, calibration.roll_deg, shin_accelerations(inputs, len(joints)))
+                       calibration.pitch_deg, calibration.roll_deg, None if shin is None else shin[:len(joints)])
 
 
 def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray,

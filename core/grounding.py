@@ -92,6 +92,12 @@ def foot_speed(joints: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(v, axis=-1)
 
 
+def runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in a (F,) bool array."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(int), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
 def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray,
                     shin_acc: np.ndarray | None = None) -> np.ndarray:
     """(F, 2) heights above the floor, speeds and (optional) the shins' IMU acceleration
@@ -102,11 +108,9 @@ def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray,
         still &= np.nan_to_num(shin_acc, nan=0.0) < SHIN_STILL_ACC
     c = (heights_above_floor < CONTACT_HEIGHT) & still
     for k in range(c.shape[1]):
-        col = c[:, k]
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
-        for a, b in zip(edges[::2], edges[1::2]):
+        for a, b in runs(c[:, k]):
             if b - a < MIN_CONTACT_FRAMES:
-                col[a:b] = False
+                c[a:b, k] = False
     return c
 
 
@@ -136,9 +140,7 @@ def contact_targets(joints: np.ndarray, ground: Ground, clearance: np.ndarray) -
     out = np.full((F, 2, 2, 3), np.nan)
     idx = np.array(FOOT_JOINTS)
     for k in range(2):
-        col = ground.contacts[:, k]
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
-        for a, b in zip(edges[::2], edges[1::2]):
+        for a, b in runs(ground.contacts[:, k]):
             p = joints[a:b, idx[k]].mean(0)                                 # (2, 3) mean ankle, ball
             flat = p - (p @ up)[:, None] * up
             out[a:b, k] = flat + (floor + clearance[k])[:, None] * up

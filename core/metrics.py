@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .acceleration import second_difference
+from .grounding import FOOT_JOINTS, sole_heights
 from .skeleton import JOINT_INDEX
 
 TORSO = (JOINT_INDEX["left_shoulder"], JOINT_INDEX["right_hip"])   # torso size: shoulder to opposite hip
@@ -76,7 +77,6 @@ def summary(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:
 def foot_skating(joints_world: np.ndarray, contacts: np.ndarray) -> float:
     """mm of horizontal motion per contact frame: each foot's ankle-and-ball midpoint,
     frame to frame, over the frames `contacts` (F, 2) marks planted (Y-up world)."""
-    from .grounding import FOOT_JOINTS
     p = joints_world[:, np.array(FOOT_JOINTS)].mean(2)[..., [0, 2]]         # (F, 2, 2) across the floor
     step = np.linalg.norm(np.diff(p, axis=0), axis=-1)                      # (F-1, 2)
     both = contacts[1:] & contacts[:-1]
@@ -85,7 +85,6 @@ def foot_skating(joints_world: np.ndarray, contacts: np.ndarray) -> float:
 
 def floor_penetration(joints_world: np.ndarray, clearance: np.ndarray) -> float:
     """Mean depth (mm) of the soles below the floor y = 0 over all frames and feet (0 above it)."""
-    from .grounding import sole_heights
     h = sole_heights(joints_world, np.array([0.0, 1.0, 0.0]), clearance)
     return float(np.maximum(-h, 0.0).mean() * 1000)
 

@@ -238,7 +238,7 @@ class ContactTerm:
         self.feet, self.clearance = feet.ravel(), clearance.ravel()        # joints (2, 2) -> 4
 
     def __call__(self, pose, pts, dpts, obs: FrameObservations, jac: bool):
-        if obs.up is None or self.scale == 0.0:
+        if obs.up is None:
             return np.zeros(0), (np.zeros((0, NP)) if jac else None)
         P = pts[self.feet]
         target = obs.foot_targets.reshape(-1, 3) if obs.foot_targets is not None else np.full((4, 3), np.nan)

@@ -52,12 +52,8 @@ def _side(table: dict, left: str, right: str) -> dict:
 
 
 # CMU ASF: a joint is the start of the ASF bone; bones drive themselves.
-CMU_ASF = JointMap("cmu_asf", _side({
-    # The ASF root sits well above the hip joints; SMPL's pelvis just above them.
-    "pelvis": ((("lfemur", 0.375), ("rfemur", 0.375), ("root", 0.25)), "root"),
-    "spine1": ("upperback", "upperback"),
-    "spine2": ("thorax", "thorax"),
-    "spine3": ((("thorax", 0.5), ("lowerneck", 0.5)), "thorax"),
+# The ASF skeleton's neck, head and limbs, shared by its ASF/AMC and BVH forms (CMU_ASF_BVH).
+_CMU_ASF_LIMBS = {
     "neck": ("upperneck", "upperneck"),
     "head": ("head", "head"),
     "{s}_hip": ("{S}femur", "{S}femur"), "{s}_knee": ("{S}tibia", "{S}tibia"),
@@ -66,6 +62,15 @@ CMU_ASF = JointMap("cmu_asf", _side({
     "{s}_collar": ((("{S}clavicle", 0.8), ("{S}humerus", 0.2)), "{S}clavicle"),
     "{s}_shoulder": ("{S}humerus", "{S}humerus"),
     "{s}_elbow": ("{S}radius", "{S}radius"), "{s}_wrist": ("{S}wrist", "{S}wrist"),
+}
+
+CMU_ASF = JointMap("cmu_asf", _side({
+    # The ASF root sits well above the hip joints; SMPL's pelvis just above them.
+    "pelvis": ((("lfemur", 0.375), ("rfemur", 0.375), ("root", 0.25)), "root"),
+    "spine1": ("upperback", "upperback"),
+    "spine2": ("thorax", "thorax"),
+    "spine3": ((("thorax", 0.5), ("lowerneck", 0.5)), "thorax"),
+    **_CMU_ASF_LIMBS,
     "{s}_hand": ("{S}hand", "{S}hand"),
 }, "l", "r"), reference="rest")
 
@@ -133,13 +138,7 @@ CMU_ASF_BVH = JointMap("cmu_asf_bvh", _side({
     "spine1": ((("hip", 0.5), ("upperback", 0.5)), "lowerback"),
     "spine2": ("upperback", "upperback"),
     "spine3": ((("upperback", 0.5), ("thorax", 0.5)), "thorax"),
-    "neck": ("upperneck", "upperneck"),
-    "head": ("head", "head"),
-    "{s}_hip": ("{S}femur", "{S}femur"), "{s}_knee": ("{S}tibia", "{S}tibia"),
-    "{s}_ankle": ("{S}foot", "{S}foot"), "{s}_foot": ("{S}toes", "{S}toes"),
-    "{s}_collar": ((("{S}clavicle", 0.8), ("{S}humerus", 0.2)), "{S}clavicle"),
-    "{s}_shoulder": ("{S}humerus", "{S}humerus"),
-    "{s}_elbow": ("{S}radius", "{S}radius"), "{s}_wrist": ("{S}wrist", "{S}wrist"),
+    **_CMU_ASF_LIMBS,
     "{s}_hand": ("{S}fingers", "{S}hand"),
 }, "l", "r"), reference="rest")
 

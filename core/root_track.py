@@ -54,9 +54,7 @@ def track_root(H: np.ndarray, g: np.ndarray, fps: float, mode: str = "offline", 
     if mode == "streaming" or F < 2:
         return xs[:, :3].copy()
     out = xs.copy()
-    P_s = Ps[-1]
     for t in range(F - 2, -1, -1):
         C = Ps[t] @ A.T @ np.linalg.inv(Ps_pred[t + 1])
         out[t] = xs[t] + C @ (out[t + 1] - xs_pred[t + 1])
-        P_s = Ps[t] + C @ (P_s - Ps_pred[t + 1]) @ C.T
     return out[:, :3]

@@ -46,12 +46,11 @@ UP = np.array([0.0, 1.0, 0.0])
 TRUTH_CONTACT_HEIGHT, TRUTH_CONTACT_SPEED = 0.05, 0.35
 
 
-def true_ground(take_dir: Path, truth: np.ndarray, fps: float, body):
+def true_ground(gt_json: dict, truth: np.ndarray, fps: float, body):
     """core.grounding on the truth, with the render camera's true pitch and roll: the floor
     the true feet stand on (the clips keep their soles a few cm above the render's y = 0)
     and the contacts by the fixed rule above."""
-    g = json.loads((take_dir / "gt.json").read_text())
-    pitch, roll = tilt_from_up(np.array(g["camera_R"]) @ UP)
+    pitch, roll = tilt_from_up(np.array(gt_json["camera_R"]) @ UP)
     ground = find_ground(truth, fps, body.rest_joints, body.vertices, pitch, roll)
     h = sole_heights(truth, ground.up, sole_clearance(body.rest_joints, body.vertices)) + ground.camera_height
     contacts = (h < TRUTH_CONTACT_HEIGHT) & (foot_speed(truth, ground.up, fps) < TRUTH_CONTACT_SPEED)
@@ -80,11 +79,11 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     inputs = load_inputs(take, None, None, net.marker_set)
     out = run_network(net, inputs)
     body, fps = inputs.body, inputs.fps
-    first = int(json.loads((take_dir / "gt.json").read_text()).get("first_clip_frame",
-                                                                    gt.meta.get("first_clip_frame", 0)))
+    gt_json = json.loads((take_dir / "gt.json").read_text())
+    first = int(gt_json.get("first_clip_frame", gt.meta.get("first_clip_frame", 0)))
     n = min(len(gt), inputs.frames)
     truth = gt.joints[:n]
-    truth_g = true_ground(take_dir, truth, fps, body)
+    truth_g = true_ground(gt_json, truth, fps, body)
     truth_w, true_contacts = truth_g.extrinsics().to_world(truth), truth_g.contacts
     clearance = sole_clearance(body.rest_joints, body.vertices)
     cfg = RefinerConfig(fps=fps, workers=2)
@@ -97,7 +96,8 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     local, root = refine_motion(out, root0, *args, replace(cfg, w_contact=0.0), "offline")
     J = forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
     m_cam = Motion(local, root - body.rest_joints[0], fps, body.rest_joints, "camera")
-    world = in_world(m_cam, standing_camera(m_cam)).joints
+    level = standing_camera(m_cam)                      # no ground record: level, lowest foot on the floor
+    world = in_world(m_cam, level).joints
     ground = ground_of(J, inputs)
     sl = slice(first, n)
     rows["before"] = score(J[sl], world[sl], truth[sl], truth_w[sl], fps, clearance, true_contacts[sl],
@@ -112,7 +112,7 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     rows["after"] = score(J[sl], world[sl], truth[sl], truth_w[sl], fps, clearance, true_contacts[sl],
                           ground.contacts[sl])
     rows["camera_height"] = {"true_m": truth_g.camera_height, "estimated_m": ground.camera_height,
-                             "level_lowest_foot_m": float(standing_camera(m_cam).t[1])}
+                             "level_lowest_foot_m": float(level.t[1])}
     return rows
 
 
