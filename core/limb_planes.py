@@ -12,6 +12,12 @@ angles: the camera's pitch and roll (its tilt) and the inertial heading. As the
 limbs sweep through many directions during a take, these and the 2N angles of
 the s_n are over-determined: a robust least-squares fit (soft L1) shrugs off
 swapped or lost keypoints, and its covariance gives the uncertainty reported.
+Each (frame, limb) counts by the image distance of its far keypoint from the line
+the limb would draw from its near one, not by the angle n_t . d: keypoint noise
+moves the former by its own size whatever the pose, while the angle's noise grows
+as a limb's image shortens, so a fit on angles is pulled towards limbs that point
+at the camera, which tilts the pitch (1.6-4.2 degrees down at 3 px on a dance-like
+take; tests/test_take_calibration.py).
 
 Why the whole take: a static performer facing the camera shows the camera's
 pitch only through faint perspective, and a limb's depth only through its
@@ -31,12 +37,12 @@ from .calibration import camera_from_world_tilt, tilt_from_up
 from .rotations import axis_angle_to_matrix, rotation_between_vectors
 
 MIN_CONFIDENCE = 0.5
-MIN_SEGMENT = 0.01           # limb length in the image (Z=1 units) at which a plane counts half
+IMAGE_DIRECTION_FLOOR = 0.05  # a limb pointing at the camera still gets a (weak) image direction
 MAX_FRAMES = 1500
 MAX_SIGMA_DEG = 3.0          # above this an angle is not fixed by the take
-SOFT_L1_SCALE = 0.05         # residual scale (sin of the limb's angle to its plane)
+SOFT_L1_SCALE = 0.01         # residual scale (Z=1 units: about twice MediaPipe's keypoint scatter)
 VERTICAL_WEIGHT = 100        # frames of limbs that one vertical line of the held frames weighs
-RESIDUAL_FLOOR = 0.01        # ~0.6 deg: what keypoint noise alone leaves
+RESIDUAL_FLOOR = 0.003       # what keypoint noise alone leaves (Z=1 units, ~2 px at 640 px)
 LEVEL_UP = np.array([0.0, -1.0, 0.0])
 
 
@@ -75,8 +81,9 @@ def _tangent_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _plane_rows(canonical_kp, confidence, segments, observed):
-    """Per (frame, sensor) with both ends seen: frame, sensor, the plane's unit normal, a weight."""
-    rows_t, rows_n, normals, weights = [], [], [], []
+    """Per (frame, sensor) with both ends seen: frame, sensor, the limb's two keypoints
+    (Z=1 plane), the unit normal of their plane through the camera, and a weight."""
+    rows_t, rows_n, starts, ends, normals, weights = [], [], [], [], [], []
     for n, (a, b) in enumerate(segments):
         t = np.flatnonzero((confidence[:, a] >= MIN_CONFIDENCE) & (confidence[:, b] >= MIN_CONFIDENCE)
                            & observed[:, n])
@@ -85,14 +92,26 @@ def _plane_rows(canonical_kp, confidence, segments, observed):
         normal = np.cross(pa, pb)
         size = np.linalg.norm(normal, axis=1)
         keep = size > 1e-9
-        length = np.linalg.norm(pb - pa, axis=1)[keep]
         rows_t.append(t[keep])
         rows_n.append(np.full(keep.sum(), n))
+        starts.append(pa[keep, :2])
+        ends.append(pb[keep, :2])
         normals.append(normal[keep] / size[keep, None])
-        # Short limbs in the image give shaky planes; unsure keypoints count less.
-        weights.append(length / (length + MIN_SEGMENT)
-                       * np.minimum(confidence[t[keep], a], confidence[t[keep], b]))
-    return (np.concatenate(rows_t), np.concatenate(rows_n), np.concatenate(normals), np.concatenate(weights))
+        weights.append(np.minimum(confidence[t[keep], a], confidence[t[keep], b]))
+    return (np.concatenate(rows_t), np.concatenate(rows_n), np.concatenate(starts), np.concatenate(ends),
+            np.concatenate(normals), np.concatenate(weights))
+
+
+def image_line_residual(direction: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """How far (Z=1 units) each observed end point lies off the image line that a limb of
+    camera-frame `direction` (K, 3) draws from its observed start point (K, 2). Keypoint
+    noise moves this by its own size whatever the limb's pose, so a least-squares fit on it
+    is not drawn towards limbs that point at the camera (the plane angle is: its noise grows
+    as the limb's image shortens, and noise alone is cheapest along the viewing ray)."""
+    image_dir = direction[:, :2] - direction[:, 2:] * start       # d/ds of the projection of start + s d
+    length = np.sqrt(np.sum(image_dir ** 2, axis=1) + IMAGE_DIRECTION_FLOOR ** 2)
+    gap = end - start
+    return (image_dir[:, 0] * gap[:, 1] - image_dir[:, 1] * gap[:, 0]) / length
 
 
 def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: list[tuple[int, int]],
@@ -102,17 +121,19 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     """canonical_kp (F, M, 2), confidence (F, M); segments: per sensor the keypoint indices
     of its limb's two ends; sensor_rots (F, N, 3, 3) sensor -> inertial, observed (F, N);
     R_i2c_start, limb_in_sensor_start (N, 3): a first calibration to start from.
-    tilt_deg: the camera's (pitch, roll) when known; None solves them too. verticals (K, 3):
-    unit normals of planes through the camera that hold a vertical line of the world (the
-    standing performer's ankles-to-shoulders line in the held frames): each weighs as much as
-    VERTICAL_WEIGHT frames of limbs and pins the tilt where the limbs' keypoints are biased."""
+    tilt_deg: the camera's (pitch, roll) when known; None solves them too. verticals (K, 2, 2):
+    the two ends (Z=1 plane, lower end first) of vertical lines of the world (the standing
+    performer's ankles-to-shoulders line in the held frames): each weighs as much as
+    VERTICAL_WEIGHT frames of limbs and pins the roll where the limbs' keypoints are biased.
+    Each limb counts by how far its far keypoint lies off the image line the limb would draw
+    from its near one (image_line_residual); the plane angle only reports the fit (rms_deg)."""
     up_i = np.asarray(up_inertial, dtype=np.float64) / np.linalg.norm(up_inertial)
     N = len(segments)
-    t_idx, n_idx, normal, w = _plane_rows(canonical_kp, confidence, segments, observed)
+    t_idx, n_idx, start, end, normal, w = _plane_rows(canonical_kp, confidence, segments, observed)
     frames = len(np.unique(t_idx))
     if len(t_idx) > MAX_FRAMES * N:
         pick = np.linspace(0, len(t_idx) - 1, MAX_FRAMES * N).round().astype(int)
-        t_idx, n_idx, normal, w = t_idx[pick], n_idx[pick], normal[pick], w[pick]
+        t_idx, n_idx, start, end, normal, w = (a[pick] for a in (t_idx, n_idx, start, end, normal, w))
     s0 = np.asarray(limb_in_sensor_start, dtype=np.float64)
     s0 = s0 / np.linalg.norm(s0, axis=1, keepdims=True)
     if len(t_idx) < 10 * N:
@@ -130,13 +151,17 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
         s = s0 + d[:, :1] * E1 + d[:, 1:] * E2
         return i2c_from_tilt(pitch, roll, rest[0], up_i), s / np.linalg.norm(s, axis=1, keepdims=True), pitch, roll
 
-    vert = np.zeros((0, 3)) if verticals is None or not solve_tilt else np.asarray(verticals, dtype=np.float64)
+    vert = np.zeros((0, 2, 2)) if verticals is None or not solve_tilt else np.asarray(verticals, dtype=np.float64)
+
+    def limbs_of(x):
+        R, s, _, _ = unpack(x)
+        return np.einsum("ij,kjl,kl->ki", R, R_sensor, s[n_idx]), R @ up_i
 
     def residuals(x):
-        R, s, _, _ = unpack(x)
-        limb = np.einsum("ij,kjl,kl->ki", R, R_sensor, s[n_idx])
-        up = R @ up_i
-        return np.concatenate([w * np.sum(normal * limb, axis=1), np.sqrt(VERTICAL_WEIGHT * N) * (vert @ up)])
+        limb, up = limbs_of(x)
+        ups = np.broadcast_to(up, (len(vert), 3))
+        return np.concatenate([w * image_line_residual(limb, start, end),
+                               np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1])])
 
     p0, r0 = tilt_from_up(R_i2c_start @ up_i)
     head0 = [heading_of(R_i2c_start, up_i)]
@@ -153,8 +178,8 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     sigma = tuple(sig) if solve_tilt else (0.0, 0.0, sig[0])
     R, s, pitch, roll = unpack(fit.x)
     pitch, roll = float(np.degrees(pitch)), float(np.degrees(roll))
-    limb_res = fit.fun[:len(w)]
-    rms = float(np.degrees(np.arcsin(min(1.0, np.sqrt(np.mean((limb_res / np.maximum(w, 1e-9)) ** 2))))))
+    plane_sin = np.sum(normal * limbs_of(fit.x)[0], axis=1)
+    rms = float(np.degrees(np.arcsin(min(1.0, np.sqrt(np.average(plane_sin ** 2, weights=np.maximum(w, 1e-9)))))))
     usable = max(sigma) <= MAX_SIGMA_DEG and abs(pitch) < 45.0 and abs(roll) < 30.0
 
     def show(value):

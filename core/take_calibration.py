@@ -209,7 +209,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
-                          first, tilt, np.array(verticals).reshape(-1, 3))
+                          first, tilt, np.array(verticals).reshape(-1, 2, 2))
     notes.append(fit.note)
     tilt = tilt or (0.0, 0.0)
     if fit.usable and not given:
@@ -226,7 +226,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
                          f"{sigma[1]:.1f} deg with the detector's bias, is taken as level)")
         if tilt != estimate:
             fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers,
-                                  template.rest_joints, first, tilt, np.zeros((0, 3)))
+                                  template.rest_joints, first, tilt, np.zeros((0, 2, 2)))
     # Which pose was held: where a sensor's two frames agree with the canonical A- and T-pose,
     # the canonical bones are exact (and beat any estimate from the keypoints); a limb held
     # off them shows as a residual between its two frames.
@@ -269,16 +269,15 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
 
 
 def _standing_vertical(markers, canonical_kp: np.ndarray, confidence: np.ndarray) -> np.ndarray | None:
-    """Unit normal of the plane through the camera and a standing performer's vertical (the
-    ankles' midpoint to the shoulders' midpoint), from a held frame's keypoints; None unseen."""
+    """A standing performer's vertical (the ankles' midpoint, then the shoulders' midpoint; Z=1
+    plane, (2, 2)) from a held frame's keypoints; None unseen."""
     ends = []
     for pair in (("left_ankle", "right_ankle"), ("left_shoulder", "right_shoulder")):
         idx = [markers.landmarks.index(n) for n in pair if n in markers.landmarks]
         if len(idx) != 2 or min(confidence[idx]) < 0.5:
             return None
-        ends.append(np.append(canonical_kp[idx].mean(0), 1.0))
-    normal = np.cross(*ends)
-    return normal / np.linalg.norm(normal)
+        ends.append(canonical_kp[idx].mean(0))
+    return np.stack(ends)
 
 
 def _limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:

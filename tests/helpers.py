@@ -128,11 +128,12 @@ def tilted_camera(pitch_deg, roll_deg, distance, target_height):
 
 def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30.0, imu_rate=60.0,
                    seconds=8.0, noise_px=0.0, give_tilt=False, distance=4.0, tilt_mode="estimate",
-                   marker_set="blazepose33"):
+                   marker_set="blazepose33", motion_scale=1.0):
     """A take folder (projected keypoints, generic-CSV IMU log, offset 0) whose calibration
     poses are held imperfectly (held_pose_deviations) under a pitched and rolled camera,
     followed by `seconds` of smooth random limb motion with the performer moving about.
-    marker_set: the keypoints' layout (blazepose33, body25, coco18). Returns the truth
+    marker_set: the keypoints' layout (blazepose33, body25, coco18); motion_scale scales the
+    limbs' swings (a dance's limbs sweep less of the view than 1.0's). Returns the truth
     (R_i2c, R_s2b, pitch, roll, camera-frame joints per video frame, the first dance frame)."""
     import json
     from pathlib import Path
@@ -158,7 +159,7 @@ def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30
                                        "right_hip", "left_knee", "right_knee", "spine1", "spine2")]
     freqs = rng.uniform(0.2, 0.9, size=(len(moving), 3))
     phases = rng.uniform(0, 2 * np.pi, size=(len(moving), 3))
-    amps = rng.uniform(0.3, 1.0, size=(len(moving), 3))
+    amps = motion_scale * rng.uniform(0.3, 1.0, size=(len(moving), 3))
     t_hold, t_raise, t_dance = 1.0, 0.6, 1.0             # A-pose 0-1 s, T-pose 1.6-2.6 s, dance after 2.6 s
 
     def body(t):

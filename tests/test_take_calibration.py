@@ -117,3 +117,15 @@ def test_held_pose_lifts_bent_elbows_and_raised_arms(template, pitch):
 def test_tilt_round_trip():
     for pitch, roll in CAMERAS:
         assert np.allclose(calib.tilt_from_up(calib.camera_up(pitch, roll)), (pitch, roll))
+
+
+@pytest.mark.parametrize("pitch", [0.0, 10.0])
+def test_keypoint_noise_does_not_tilt_the_pitch_estimate(tmp_path, template, pitch):
+    """A dance-like take (small limb swings, a camera 6 m away) with 3 px of keypoint noise:
+    weighed by the limb's angle to its keypoints' plane, noise alone pulled the limbs
+    towards the viewing rays and the pitch 1.6-4.2 degrees down; weighed in the image it
+    stays within a degree."""
+    deviating_take(tmp_path / "take", template, pitch, 0.0, seed=3, noise_px=3.0, distance=6.0,
+                   motion_scale=0.3, tilt_mode="estimate")
+    c = calibrate_take(load_take(tmp_path / "take")).calibration
+    assert c.pitch_deg == pytest.approx(pitch, abs=1.0)
