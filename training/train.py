@@ -170,11 +170,13 @@ def main(argv=None) -> int:
     ap.add_argument("--config", type=Path, required=True)
     ap.add_argument("--out", help="override the config's output folder")
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--threads", type=int, help="torch threads per process (default: the CPU count over the "
+                                                 "processes; 1 trains far faster on a CPU other work shares)")
     args = ap.parse_args(argv)
     cfg = TrainConfig.load(args.config)
     if args.out:
         cfg.out = args.out
-    torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(os.environ.get("WORLD_SIZE", 1))))
+    torch.set_num_threads(args.threads or max(1, (os.cpu_count() or 1) // int(os.environ.get("WORLD_SIZE", 1))))
     train(cfg, args.resume)
     return 0
 
