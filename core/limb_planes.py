@@ -43,6 +43,8 @@ MAX_SIGMA_DEG = 3.0          # above this an angle is not fixed by the take
 SOFT_L1_SCALE = 0.01         # residual scale (Z=1 units: about twice MediaPipe's keypoint scatter)
 VERTICAL_WEIGHT = 100        # frames of limbs that one vertical line of the held frames weighs
 RESIDUAL_FLOOR = 0.003       # what keypoint noise alone leaves (Z=1 units, ~2 px at 640 px)
+SWAP_ROUNDS = 4             # fits, each after finding the swapped frames anew
+SWAP_GAIN = 2.0              # how much better a frame must fit exchanged to count as swapped
 LEVEL_UP = np.array([0.0, -1.0, 0.0])
 
 
@@ -102,6 +104,31 @@ def _plane_rows(canonical_kp, confidence, segments, observed):
             np.concatenate(normals), np.concatenate(weights))
 
 
+def _pick_rows(rows, rows_mirrored, swapped):
+    """The rows of unswapped frames and the mirrored rows of swapped ones."""
+    if rows_mirrored is None or not swapped.any():
+        return rows
+    a, b = ~swapped[rows[0]], swapped[rows_mirrored[0]]
+    return tuple(np.concatenate([r[a], m[b]]) for r, m in zip(rows, rows_mirrored))
+
+
+def _subsample(rows, most: int):
+    if len(rows[0]) <= most:
+        return rows
+    pick = np.linspace(0, len(rows[0]) - 1, most).round().astype(int)
+    return tuple(r[pick] for r in rows)
+
+
+def _swapped_frames(res, res_mirrored, t, t_mirrored, frames: int) -> np.ndarray:
+    """Frames whose keypoints fit at least SWAP_GAIN times better with the sides exchanged
+    (each residual capped, so one wild keypoint does not decide), seen on two limbs or more."""
+    cap = 3 * SOFT_L1_SCALE
+    cost = np.bincount(t, np.minimum(res ** 2, cap ** 2), minlength=frames)
+    cost_m = np.bincount(t_mirrored, np.minimum(res_mirrored ** 2, cap ** 2), minlength=frames)
+    count, count_m = np.bincount(t, minlength=frames), np.bincount(t_mirrored, minlength=frames)
+    return (count >= 2) & (count == count_m) & (SWAP_GAIN * cost_m < cost)
+
+
 def image_line_residual(direction: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """How far (Z=1 units) each observed end point lies off the image line that a limb of
     camera-frame `direction` (K, 3) draws from its observed start point (K, 2). Keypoint
@@ -117,7 +144,7 @@ def image_line_residual(direction: np.ndarray, start: np.ndarray, end: np.ndarra
 def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: list[tuple[int, int]],
                     sensor_rots: np.ndarray, observed: np.ndarray, up_inertial: np.ndarray, R_i2c_start: np.ndarray,
                     limb_in_sensor_start: np.ndarray, tilt_deg: tuple[float, float] | None = None,
-                    verticals: np.ndarray | None = None) -> LimbPlaneFit:
+                    verticals: np.ndarray | None = None, mirror: np.ndarray | None = None) -> LimbPlaneFit:
     """canonical_kp (F, M, 2), confidence (F, M); segments: per sensor the keypoint indices
     of its limb's two ends; sensor_rots (F, N, 3, 3) sensor -> inertial, observed (F, N);
     R_i2c_start, limb_in_sensor_start (N, 3): a first calibration to start from.
@@ -126,20 +153,21 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     performer's ankles-to-shoulders line in the held frames): each weighs as much as
     VERTICAL_WEIGHT frames of limbs and pins the roll where the limbs' keypoints are biased.
     Each limb counts by how far its far keypoint lies off the image line the limb would draw
-    from its near one (image_line_residual); the plane angle only reports the fit (rms_deg)."""
+    from its near one (image_line_residual); the plane angle only reports the fit (rms_deg).
+    mirror (M,): each keypoint's left/right counterpart. Given, frames whose keypoints fit the
+    sensors much better with the sides exchanged (a detector's swap, common in back views)
+    are fitted exchanged, found anew after each fit (SWAP_ROUNDS)."""
     up_i = np.asarray(up_inertial, dtype=np.float64) / np.linalg.norm(up_inertial)
     N = len(segments)
-    t_idx, n_idx, start, end, normal, w = _plane_rows(canonical_kp, confidence, segments, observed)
-    frames = len(np.unique(t_idx))
-    if len(t_idx) > MAX_FRAMES * N:
-        pick = np.linspace(0, len(t_idx) - 1, MAX_FRAMES * N).round().astype(int)
-        t_idx, n_idx, start, end, normal, w = (a[pick] for a in (t_idx, n_idx, start, end, normal, w))
+    rows = _plane_rows(canonical_kp, confidence, segments, observed)
+    rows_mirrored = None if mirror is None else \
+        _plane_rows(canonical_kp[:, mirror], confidence[:, mirror], segments, observed)
+    frames = len(np.unique(rows[0]))
     s0 = np.asarray(limb_in_sensor_start, dtype=np.float64)
     s0 = s0 / np.linalg.norm(s0, axis=1, keepdims=True)
-    if len(t_idx) < 10 * N:
+    if len(rows[0]) < 10 * N:
         return LimbPlaneFit(0.0, 0.0, R_i2c_start, s0, (np.inf,) * 3, frames, np.nan, False,
                             f"too few frames with the limbs and sensors seen ({frames}) for the limb-plane fit")
-    R_sensor = sensor_rots[t_idx, n_idx]
     basis = [_tangent_basis(s) for s in s0]
     E1, E2 = np.stack([e[0] for e in basis]), np.stack([e[1] for e in basis])
     solve_tilt = tilt_deg is None
@@ -153,20 +181,36 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
 
     vert = np.zeros((0, 2, 2)) if verticals is None or not solve_tilt else np.asarray(verticals, dtype=np.float64)
 
-    def limbs_of(x):
+    def limbs_of(x, t_idx, n_idx):
         R, s, _, _ = unpack(x)
-        return np.einsum("ij,kjl,kl->ki", R, R_sensor, s[n_idx]), R @ up_i
+        return np.einsum("ij,kjl,kl->ki", R, sensor_rots[t_idx, n_idx], s[n_idx]), R @ up_i
 
-    def residuals(x):
-        limb, up = limbs_of(x)
-        ups = np.broadcast_to(up, (len(vert), 3))
-        return np.concatenate([w * image_line_residual(limb, start, end),
-                               np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1])])
+    def row_residuals(x, rows_):
+        t_idx, n_idx, start, end, _, w = rows_
+        return w * image_line_residual(limbs_of(x, t_idx, n_idx)[0], start, end)
+
+    def solve(rows_, x0):
+        def residuals(x):
+            ups = np.broadcast_to(unpack(x)[0] @ up_i, (len(vert), 3))
+            return np.concatenate([row_residuals(x, rows_),
+                                   np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1])])
+        return least_squares(residuals, x0, loss="soft_l1", f_scale=SOFT_L1_SCALE, x_scale=0.1)
 
     p0, r0 = tilt_from_up(R_i2c_start @ up_i)
     head0 = [heading_of(R_i2c_start, up_i)]
     x0 = np.concatenate([[np.radians(p0), np.radians(r0)] if solve_tilt else [], head0, np.zeros(2 * N)])
-    fit = least_squares(residuals, x0, loss="soft_l1", f_scale=SOFT_L1_SCALE, x_scale=0.1)
+    swapped = np.zeros(len(canonical_kp), bool)
+    for _ in range(SWAP_ROUNDS if mirror is not None else 1):
+        fitted = _subsample(_pick_rows(rows, rows_mirrored, swapped), MAX_FRAMES * N)
+        fit = solve(fitted, x0)
+        if mirror is None:
+            break
+        found = _swapped_frames(row_residuals(fit.x, rows), row_residuals(fit.x, rows_mirrored), rows[0],
+                                rows_mirrored[0], len(canonical_kp))
+        if np.array_equal(found, swapped):
+            break
+        swapped, x0 = found, fit.x
+    normal, w = fitted[4], fitted[5]
     # Covariance from the Jacobian's SVD: a direction the data do not fix (a singular value
     # near 0) gives an infinite sigma rather than numerical noise. The residuals' variance is
     # floored at the keypoints' own scatter, or exact synthetic data would look certain.
@@ -178,7 +222,7 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     sigma = tuple(sig) if solve_tilt else (0.0, 0.0, sig[0])
     R, s, pitch, roll = unpack(fit.x)
     pitch, roll = float(np.degrees(pitch)), float(np.degrees(roll))
-    plane_sin = np.sum(normal * limbs_of(fit.x)[0], axis=1)
+    plane_sin = np.sum(normal * limbs_of(fit.x, *fitted[:2])[0], axis=1)
     rms = float(np.degrees(np.arcsin(min(1.0, np.sqrt(np.average(plane_sin ** 2, weights=np.maximum(w, 1e-9)))))))
     usable = max(sigma) <= MAX_SIGMA_DEG and abs(pitch) < 45.0 and abs(roll) < 30.0
 
@@ -188,6 +232,8 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     if solve_tilt:
         note += f"camera pitch {pitch:+.1f} +- {show(sigma[0])} deg, roll {roll:+.1f} +- {show(sigma[1])} deg, "
     note += f"heading +- {show(sigma[2])} deg"
+    if swapped.any():
+        note += f"; {swapped.sum()} frames fitted with their left and right keypoints exchanged (the detector's swaps)"
     if not usable:
         note += (f"; not used, the take's motion does not fix it within {MAX_SIGMA_DEG:.0f} deg"
                  + (" (the camera is taken as level: give calibration.pitch_deg / roll_deg in take.json if it "

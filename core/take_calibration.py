@@ -309,7 +309,8 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
     rest = _limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
-                          imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals)
+                          imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
+                          markers.mirror_permutation())
     limbs = np.full((len(segments), 3), np.nan)
     limbs[use] = fit.limb_in_sensor
     fit.limb_in_sensor = limbs

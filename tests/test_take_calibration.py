@@ -129,3 +129,27 @@ def test_keypoint_noise_does_not_tilt_the_pitch_estimate(tmp_path, template, pit
                    motion_scale=0.3, tilt_mode="estimate")
     c = calibrate_take(load_take(tmp_path / "take")).calibration
     assert c.pitch_deg == pytest.approx(pitch, abs=1.0)
+
+
+def test_frames_with_left_and_right_swapped_are_found_and_fitted_exchanged(tmp_path, template):
+    """The detector exchanges the sides now and then (5.6 % of rendered frames, more in back
+    views): here 15 % of the dance frames, in runs of 5-25. Fitted as they came, one leg's
+    R_S2B was 7.4 degrees off; the fit finds the swapped frames and takes them exchanged."""
+    truth = deviating_take(tmp_path / "take", template, 5.0, 0.0, seed=1, noise_px=1.0, tilt_mode="estimate")
+    path = tmp_path / "take" / "keypoints.npz"
+    data = dict(np.load(path, allow_pickle=True))
+    rng = np.random.default_rng(0)
+    swapped = np.zeros(len(data["pixels"]), bool)
+    while swapped[80:].mean() < 0.15:                  # after the held frames
+        start = rng.integers(80, len(swapped) - 10)
+        swapped[start:start + rng.integers(5, 25)] = True
+    data["pixels"][swapped] = data["pixels"][swapped][:, template.marker_set("blazepose33").mirror_permutation()]
+    np.savez(path, **data)
+    result = calibrate_take(load_take(tmp_path / "take"))
+    c = result.calibration
+    assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < 1.0
+    for site, R in truth["R_s2b"].items():
+        assert np.degrees(angle_between(c.R_s2b[site], R)) < 2.0, site
+    found = int(re.findall(r"(\d+) frames fitted with their left and right keypoints exchanged",
+                           " ".join(result.notes))[0])
+    assert found == pytest.approx(swapped.sum(), abs=3)
