@@ -24,7 +24,10 @@ DEFAULT_WINDOW = 5      # frames either side of each pose frame, averaged
 # How far the limb-plane fit's tilt strays with MediaPipe's keypoints on rendered takes
 # (pitch, roll; docs/evaluation.md), beyond its own sigma: the detector's bias.
 DETECTOR_TILT_ERROR_DEG = (4.0, 1.0)
-TILT_SIGNIFICANCE = 2.0
+# "auto" decides level or tilted per angle as a choice between two models of where people
+# put cameras: level, or tilted by an angle of this spread (pitch, roll; 1-sigma degrees),
+# equally likely a priori (level_or_tilted).
+TILT_PRIOR_DEG = (8.0, 3.0)
 # A sensor whose A- and T-pose frames agree with the canonical poses within this was held in them
 # (rendered canonical holds: 0.0-0.3 deg; poses held as people hold them: 2.7-27 deg).
 CANONICAL_RESIDUAL_DEG = 2.0
@@ -218,12 +221,14 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
         sigma = tuple(float(np.hypot(s, e)) for s, e in zip(fit.sigma_deg[:2], DETECTOR_TILT_ERROR_DEG))
         estimate = (fit.pitch_deg, fit.roll_deg)
         tilt = estimate if tilt_mode == "estimate" else \
-            tuple(v if abs(v) > TILT_SIGNIFICANCE * s else 0.0 for v, s in zip(estimate, sigma))
+            tuple(v if abs(v) > level_or_tilted(s, p) else 0.0 for v, s, p in zip(estimate, sigma, TILT_PRIOR_DEG))
         source = "estimated" if any(tilt) else "level"
         if tilt_mode == "auto":
             notes.append(f"camera tilt used: pitch {tilt[0]:+.1f} deg, roll {tilt[1]:+.1f} deg (an estimate "
-                         f"within {TILT_SIGNIFICANCE:g} x its uncertainty of level, +-{sigma[0]:.1f} / "
-                         f"{sigma[1]:.1f} deg with the detector's bias, is taken as level)")
+                         f"within {level_or_tilted(sigma[0], TILT_PRIOR_DEG[0]):.1f} / "
+                         f"{level_or_tilted(sigma[1], TILT_PRIOR_DEG[1]):.1f} deg of level, where a level camera "
+                         f"explains it better, is taken as level; uncertainty +-{sigma[0]:.1f} / {sigma[1]:.1f} deg "
+                         "with the detector's bias)")
         if tilt != estimate:
             fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers,
                                   template.rest_joints, first, tilt, np.zeros((0, 2, 2)))
@@ -266,6 +271,14 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     result.offset_s = float(offset)
     result.save(take.calibration_path)
     return TakeCalibration(result, float(offset), sync, notes)
+
+
+def level_or_tilted(sigma: float, prior: float) -> float:
+    """The estimate (degrees) beyond which a tilted camera explains it better than a level one:
+    the estimate ~ N(angle, sigma^2); level: angle 0; tilted: angle ~ N(0, prior^2); the two
+    equally likely. Equal likelihoods at e^2 = ln(1 + prior^2/sigma^2) / (1/sigma^2 - 1/(sigma^2 + prior^2))."""
+    s2, p2 = sigma ** 2, sigma ** 2 + prior ** 2
+    return float(np.sqrt(np.log(p2 / s2) / (1.0 / s2 - 1.0 / p2)))
 
 
 def _standing_vertical(markers, canonical_kp: np.ndarray, confidence: np.ndarray) -> np.ndarray | None:

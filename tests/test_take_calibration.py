@@ -49,10 +49,11 @@ def test_deviating_poses_and_tilted_camera(tmp_path, template, seed, camera, giv
 
 
 @pytest.mark.parametrize("pitch,roll,used", [(10.0, 5.0, (10.0, 5.0)), (3.0, 0.5, (0.0, 0.0)),
-                                             (-4.0, 4.0, (0.0, 4.0))])
+                                             (-4.0, 4.0, (0.0, 4.0)), (7.0, 0.0, (7.0, 0.0))])
 def test_auto_tilt_uses_only_an_estimate_that_stands_out(tmp_path, template, pitch, roll, used):
-    """The default ("auto"): an angle within twice its uncertainty (the fit's and the
-    detector's bias, about 4 degrees of pitch and 1 of roll) is taken as level."""
+    """The default ("auto"): an angle that a level camera explains better than a tilted one
+    (uncertainty: the fit's and the detector's bias, about 4 degrees of pitch and 1 of roll;
+    cameras tilted by 8 degrees of pitch and 3 of roll a priori) is taken as level."""
     deviating_take(tmp_path / "take", template, pitch, roll, seed=3, noise_px=1.0, tilt_mode="auto")
     result = calibrate_take(load_take(tmp_path / "take"))
     c = result.calibration
@@ -112,6 +113,18 @@ def test_held_pose_lifts_bent_elbows_and_raised_arms(template, pitch):
         assert held.lifted.all()
         if pose == "apose":       # the canonical pose is far off: the lifting is what saves it
             assert np.degrees(angle_between(held.canonical, G_cam[sites.bones])).max() > 40.0
+
+
+def test_level_or_tilted_threshold():
+    """Where the two models' likelihoods meet, and the threshold grows with the uncertainty."""
+    from core.take_calibration import level_or_tilted
+    for sigma, prior in ((1.0, 3.0), (4.1, 8.0)):
+        e = level_or_tilted(sigma, prior)
+        level = np.exp(-e ** 2 / (2 * sigma ** 2)) / sigma
+        tilted = np.exp(-e ** 2 / (2 * (sigma ** 2 + prior ** 2))) / np.sqrt(sigma ** 2 + prior ** 2)
+        assert level == pytest.approx(tilted, rel=1e-9)
+    assert level_or_tilted(4.1, 8.0) == pytest.approx(5.77, abs=0.01)
+    assert level_or_tilted(2.0, 8.0) < level_or_tilted(4.0, 8.0) < level_or_tilted(6.0, 8.0)
 
 
 def test_tilt_round_trip():
