@@ -119,14 +119,24 @@ def _subsample(rows, most: int):
     return tuple(r[pick] for r in rows)
 
 
-def _swapped_frames(res, res_mirrored, t, t_mirrored, frames: int) -> np.ndarray:
-    """Frames whose keypoints fit at least SWAP_GAIN times better with the sides exchanged
-    (each residual capped, so one wild keypoint does not decide), seen on two limbs or more."""
-    cap = 3 * SOFT_L1_SCALE
-    cost = np.bincount(t, np.minimum(res ** 2, cap ** 2), minlength=frames)
-    cost_m = np.bincount(t_mirrored, np.minimum(res_mirrored ** 2, cap ** 2), minlength=frames)
-    count, count_m = np.bincount(t, minlength=frames), np.bincount(t_mirrored, minlength=frames)
-    return (count >= 2) & (count == count_m) & (SWAP_GAIN * cost_m < cost)
+def _mirrored(canonical_kp, confidence, mirror):
+    return canonical_kp[:, mirror], confidence[:, mirror]
+
+
+def swapped_frames(canonical_kp: np.ndarray, confidence: np.ndarray, segments: list[tuple[int, int]],
+                   limbs: np.ndarray, observed: np.ndarray, mirror: np.ndarray) -> np.ndarray:
+    """(F,) frames whose keypoints (F, M, 2 on the Z=1 plane) fit the sensors' limbs (F, N, 3:
+    each sensor's limb direction in the camera frame) at least SWAP_GAIN times better with
+    left and right exchanged (mirror: each keypoint's counterpart), seen on two limbs or more;
+    each limb's image_line_residual capped, so one wild keypoint does not decide."""
+    cap, frames = 3 * SOFT_L1_SCALE, len(canonical_kp)
+
+    def cost(kp, conf):
+        t, n, start, end, _, w = _plane_rows(kp, conf, segments, observed)
+        r = w * image_line_residual(limbs[t, n], start, end)
+        return np.bincount(t, np.minimum(r ** 2, cap ** 2), minlength=frames), np.bincount(t, minlength=frames)
+    (c, count), (c_m, count_m) = cost(canonical_kp, confidence), cost(*_mirrored(canonical_kp, confidence, mirror))
+    return (count >= 2) & (count == count_m) & (SWAP_GAIN * c_m < c)
 
 
 def image_line_residual(direction: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -160,8 +170,8 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     up_i = np.asarray(up_inertial, dtype=np.float64) / np.linalg.norm(up_inertial)
     N = len(segments)
     rows = _plane_rows(canonical_kp, confidence, segments, observed)
-    rows_mirrored = None if mirror is None else \
-        _plane_rows(canonical_kp[:, mirror], confidence[:, mirror], segments, observed)
+    rows_mirrored = None if mirror is None else _plane_rows(*_mirrored(canonical_kp, confidence, mirror), segments,
+                                                             observed)
     frames = len(np.unique(rows[0]))
     s0 = np.asarray(limb_in_sensor_start, dtype=np.float64)
     s0 = s0 / np.linalg.norm(s0, axis=1, keepdims=True)
@@ -205,8 +215,9 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
         fit = solve(fitted, x0)
         if mirror is None:
             break
-        found = _swapped_frames(row_residuals(fit.x, rows), row_residuals(fit.x, rows_mirrored), rows[0],
-                                rows_mirrored[0], len(canonical_kp))
+        R, s, _, _ = unpack(fit.x)
+        found = swapped_frames(canonical_kp, confidence, segments, np.einsum("ij,tnjk,nk->tni", R, sensor_rots, s),
+                               observed, mirror)
         if np.array_equal(found, swapped):
             break
         swapped, x0 = found, fit.x
