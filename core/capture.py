@@ -26,7 +26,6 @@ from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
 from .kinematics import attached_points
-from .limb_planes import swapped_frames
 from .markers import MARKER_SETS
 from .motion import Motion
 from .network import NETWORK_PATH, HybridCapNetwork, NetworkOutput
@@ -34,7 +33,7 @@ from .refiner import FrameObservations, Refiner, RefinerConfig
 from .root_solve import root_normal_equations
 from .root_track import track_root
 from .take import TAKE_FILE, Take
-from .take_calibration import calibrate_take, limb_rest_directions, limb_segments, take_keypoints
+from .take_calibration import calibrate_take, take_keypoints
 from .template import load_template
 
 NETWORK_MARKER_SET = "blazepose33"      # the layout of the shipped network (HybridCapNetwork.marker_set)
@@ -198,42 +197,7 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
     # Frames the log does not cover, or dropouts, are marked unobserved rather than fatal.
     imu = frames_from_recording(rec, site_to_sensor, np.arange(n_frames) / kp.fps, calib.offset_s, allow_partial=True)
     notes += imu.notes
-    inputs = TakeInputs(kp, take.intrinsics(kp.width, kp.height), calib, imu, template, notes)
-    swapped = detector_swaps(inputs)
-    if not swapped.any():
-        return inputs
-    mirror = template.marker_set(kp.marker_set).mirror_permutation()
-    pixels, confidence = kp.pixels.copy(), kp.confidence.copy()
-    pixels[swapped], confidence[swapped] = kp.pixels[swapped][:, mirror], kp.confidence[swapped][:, mirror]
-    notes.append(f"{swapped.sum()} frames whose left and right keypoints the IMUs show swapped (the detector's "
-                 f"mistake, common in back views) taken exchanged: {_frame_ranges(np.flatnonzero(swapped))}")
-    kp = Keypoints(kp.marker_set, pixels, confidence, kp.width, kp.height, kp.fps, kp.source)
-    return TakeInputs(kp, inputs.intrinsics, calib, imu, template, notes)
-
-
-def detector_swaps(inputs: TakeInputs) -> np.ndarray:
-    """(F,) frames whose keypoints the calibrated IMUs' limbs show with left and right
-    exchanged (core.limb_planes.swapped_frames), where the take's IMUs sit on limbs the
-    keypoints show."""
-    markers = inputs.body.marker_set(inputs.keypoints.marker_set)
-    sites = inputs.body.imu_sites(inputs.sites)
-    segments = limb_segments(markers, sites)
-    use = [n for n, seg in enumerate(segments) if seg is not None]
-    if len(use) < 2:
-        return np.zeros(inputs.frames, bool)
-    rest = limb_rest_directions(sites, markers, inputs.body.rest_joints)[use]
-    limbs = np.einsum("tnij,nj->tni", inputs.orientations[:, use], rest)
-    return swapped_frames(inputs.canonical, inputs.confidence, [segments[n] for n in use], limbs,
-                          inputs.imu.observed[:, use], markers.mirror_permutation())
-
-
-def _frame_ranges(frames: np.ndarray) -> str:
-    """'3-7, 12, 40-41' for sorted frame numbers."""
-    if not len(frames):
-        return ""
-    breaks = np.flatnonzero(np.diff(frames) > 1)
-    starts, ends = np.r_[frames[0], frames[breaks + 1]], np.r_[frames[breaks], frames[-1]]
-    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in zip(starts, ends))
+    return TakeInputs(kp, take.intrinsics(kp.width, kp.height), calib, imu, template, notes)
 
 
 def run_network(net: HybridCapNetwork, inputs: TakeInputs, mode: str = "offline") -> NetworkOutput:

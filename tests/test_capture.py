@@ -133,31 +133,3 @@ def test_a_tall_performer_is_placed_at_depth_when_take_json_gives_the_height(tmp
     assert bias[None] < -0.05, bias
     assert abs(bias[height]) < 0.02, bias
 
-
-def test_frames_the_detector_swapped_are_exchanged_back_before_the_network(tmp_path, template):
-    """15 % of the dance frames with left and right keypoints exchanged (as a detector does
-    in back views): the calibrated IMUs' limbs show which, and the network and refiner get
-    those frames exchanged back; the note names them."""
-    from helpers import deviating_take
-
-    from core.capture import load_inputs
-    deviating_take(tmp_path / "take", template, 5.0, 0.0, seed=1, noise_px=1.0, tilt_mode="estimate")
-    path = tmp_path / "take" / "keypoints.npz"
-    data = dict(np.load(path, allow_pickle=True))
-    original = data["pixels"].copy()
-    rng = np.random.default_rng(0)
-    swapped = np.zeros(len(original), bool)
-    while swapped[80:].mean() < 0.15:
-        start = rng.integers(80, len(swapped) - 10)
-        swapped[start:start + rng.integers(5, 25)] = True
-    data["pixels"][swapped] = original[swapped][:, template.marker_set("blazepose33").mirror_permutation()]
-    np.savez(path, **data)
-    inputs = load_inputs(load_take(tmp_path / "take"))
-    off = np.abs(inputs.keypoints.pixels - original).max(axis=(1, 2)) > 1e-6
-    assert off.sum() == 0
-    assert any(n.startswith(f"{swapped.sum()} frames whose left and right keypoints") for n in inputs.notes)
-    # A take without swaps is left as it came.
-    np.savez(path, **(data | {"pixels": original}))
-    (tmp_path / "take" / "calibration.json").unlink()
-    inputs = load_inputs(load_take(tmp_path / "take"))
-    assert np.array_equal(inputs.keypoints.pixels, original)
