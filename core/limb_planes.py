@@ -119,23 +119,18 @@ def _subsample(rows, most: int):
     return tuple(r[pick] for r in rows)
 
 
-def _mirrored(canonical_kp, confidence, mirror):
-    return canonical_kp[:, mirror], confidence[:, mirror]
+def _swapped_frames(limbs: np.ndarray, rows, rows_mirrored, frames: int) -> np.ndarray:
+    """(F,) frames whose keypoints fit the sensors' limbs (F, N, 3: each sensor's limb direction
+    in the camera frame) at least SWAP_GAIN times better with left and right exchanged (rows,
+    rows_mirrored: _plane_rows of the keypoints as given and mirrored), seen on two limbs or
+    more; each limb's image_line_residual capped, so one wild keypoint does not decide."""
+    cap = 3 * SOFT_L1_SCALE
 
-
-def swapped_frames(canonical_kp: np.ndarray, confidence: np.ndarray, segments: list[tuple[int, int]],
-                   limbs: np.ndarray, observed: np.ndarray, mirror: np.ndarray) -> np.ndarray:
-    """(F,) frames whose keypoints (F, M, 2 on the Z=1 plane) fit the sensors' limbs (F, N, 3:
-    each sensor's limb direction in the camera frame) at least SWAP_GAIN times better with
-    left and right exchanged (mirror: each keypoint's counterpart), seen on two limbs or more;
-    each limb's image_line_residual capped, so one wild keypoint does not decide."""
-    cap, frames = 3 * SOFT_L1_SCALE, len(canonical_kp)
-
-    def cost(kp, conf):
-        t, n, start, end, _, w = _plane_rows(kp, conf, segments, observed)
+    def cost(rows_):
+        t, n, start, end, _, w = rows_
         r = w * image_line_residual(limbs[t, n], start, end)
         return np.bincount(t, np.minimum(r ** 2, cap ** 2), minlength=frames), np.bincount(t, minlength=frames)
-    (c, count), (c_m, count_m) = cost(canonical_kp, confidence), cost(*_mirrored(canonical_kp, confidence, mirror))
+    (c, count), (c_m, count_m) = cost(rows), cost(rows_mirrored)
     return (count >= 2) & (count == count_m) & (SWAP_GAIN * c_m < c)
 
 
@@ -170,8 +165,8 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     up_i = np.asarray(up_inertial, dtype=np.float64) / np.linalg.norm(up_inertial)
     N = len(segments)
     rows = _plane_rows(canonical_kp, confidence, segments, observed)
-    rows_mirrored = None if mirror is None else _plane_rows(*_mirrored(canonical_kp, confidence, mirror), segments,
-                                                             observed)
+    rows_mirrored = None if mirror is None else \
+        _plane_rows(canonical_kp[:, mirror], confidence[:, mirror], segments, observed)
     frames = len(np.unique(rows[0]))
     s0 = np.asarray(limb_in_sensor_start, dtype=np.float64)
     s0 = s0 / np.linalg.norm(s0, axis=1, keepdims=True)
@@ -193,11 +188,11 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
 
     def limbs_of(x, t_idx, n_idx):
         R, s, _, _ = unpack(x)
-        return np.einsum("ij,kjl,kl->ki", R, sensor_rots[t_idx, n_idx], s[n_idx]), R @ up_i
+        return np.einsum("ij,kjl,kl->ki", R, sensor_rots[t_idx, n_idx], s[n_idx])
 
     def row_residuals(x, rows_):
         t_idx, n_idx, start, end, _, w = rows_
-        return w * image_line_residual(limbs_of(x, t_idx, n_idx)[0], start, end)
+        return w * image_line_residual(limbs_of(x, t_idx, n_idx), start, end)
 
     def solve(rows_, x0):
         def residuals(x):
@@ -216,8 +211,8 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
         if mirror is None:
             break
         R, s, _, _ = unpack(fit.x)
-        found = swapped_frames(canonical_kp, confidence, segments, np.einsum("ij,tnjk,nk->tni", R, sensor_rots, s),
-                               observed, mirror)
+        found = _swapped_frames(np.einsum("ij,tnjk,nk->tni", R, sensor_rots, s), rows, rows_mirrored,
+                                len(canonical_kp))
         if np.array_equal(found, swapped):
             break
         swapped, x0 = found, fit.x
@@ -233,7 +228,7 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     sigma = tuple(sig) if solve_tilt else (0.0, 0.0, sig[0])
     R, s, pitch, roll = unpack(fit.x)
     pitch, roll = float(np.degrees(pitch)), float(np.degrees(roll))
-    plane_sin = np.sum(normal * limbs_of(fit.x, *fitted[:2])[0], axis=1)
+    plane_sin = np.sum(normal * limbs_of(fit.x, *fitted[:2]), axis=1)
     rms = float(np.degrees(np.arcsin(min(1.0, np.sqrt(np.average(plane_sin ** 2, weights=np.maximum(w, 1e-9)))))))
     usable = max(sigma) <= MAX_SIGMA_DEG and abs(pitch) < 45.0 and abs(roll) < 30.0
 

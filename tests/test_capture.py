@@ -132,4 +132,3 @@ def test_a_tall_performer_is_placed_at_depth_when_take_json_gives_the_height(tmp
         assert any(("performer height" in n) for n in result.notes), result.notes
     assert bias[None] < -0.05, bias
     assert abs(bias[height]) < 0.02, bias
-
