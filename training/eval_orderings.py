@@ -27,9 +27,7 @@ from pathlib import Path
 from core.network import HybridCapNetwork
 
 from .dataset import iter_sequences
-from core.imu_sites import subset
-
-from .eval_tables import Row, evaluate, synthetic_inputs
+from .eval_tables import Row, evaluate, source_of, synthetic_inputs
 
 TAKE_ROWS = (
     Row("takes", "rgb_only", "rgb_only", None),
@@ -66,14 +64,13 @@ def working_copy(take: Path, work: Path) -> Path:
 
 
 def _git(*cmd) -> str:
-    return subprocess.run(["git", *cmd], capture_output=True, text=True).stdout.strip()
+    return subprocess.run(["git", *cmd], check=False, capture_output=True, text=True).stdout.strip()
 
 
 def cached_take_inputs(take_dir: Path, fresh: bool = False) -> tuple[dict, dict]:
     """training.eval_tables.take_inputs, with core.capture.load_inputs's result kept in
     take_dir/inputs.pkl; returns the inputs and where they came from (commit, time)."""
     from core.capture import load_inputs
-    from core.motion import load_motion
     from core.take import load_take
     cache = take_dir / "inputs.pkl"
     if cache.exists() and not fresh:
@@ -83,17 +80,7 @@ def cached_take_inputs(take_dir: Path, fresh: bool = False) -> tuple[dict, dict]
                 "core_uncommitted": _git("status", "--porcelain", "--", "core").splitlines(),
                 "made": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         cache.write_bytes(pickle.dumps(made))
-    inputs = made["inputs"]
-    gt = load_motion(take_dir / "gt.npz")
-
-    def x_for(n: int):
-        return inputs.features(subset(str(n)) if n else ())
-
-    return ({"canonical": inputs.canonical, "confidence": inputs.confidence, "ori": inputs.orientations,
-             "acc": inputs.accelerations, "observed": inputs.imu.observed, "sites": inputs.sites,
-             "body": inputs.body, "fps": inputs.fps, "gt": gt.joints, "x_for": x_for,
-             "first": int(gt.meta.get("first_clip_frame", 0)), "workers": 2},
-            {k: made[k] for k in ("commit", "core_uncommitted", "made")})
+    return source_of(made["inputs"], take_dir), {k: made[k] for k in ("commit", "core_uncommitted", "made")}
 
 
 def _slim(per_source: dict, labels) -> dict:

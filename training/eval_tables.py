@@ -141,9 +141,13 @@ def synthetic_inputs(seq: dict) -> dict:
 def take_inputs(take_dir: Path) -> dict:
     """A rendered take through core.capture's own first stage (load_inputs)."""
     from core.capture import load_inputs
-    from core.motion import load_motion
     from core.take import load_take
-    inputs = load_inputs(load_take(take_dir))
+    return source_of(load_inputs(load_take(take_dir)), take_dir)
+
+
+def source_of(inputs, take_dir: Path) -> dict:
+    """evaluate()'s source for a rendered take: its core.capture.TakeInputs and its truth (gt.npz)."""
+    from core.motion import load_motion
     gt = load_motion(take_dir / "gt.npz")
 
     def x_for(n: int) -> np.ndarray:
