@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .skeleton import LEVELS, PARENTS, depth_levels
+from .skeleton import LEVELS, PARENTS, depth_levels, pointer_jumps
+
+# Up to this many poses, forward kinematics composes every joint's chain by pointer doubling
+# (log2 of the tree's depth steps, 4 for the 24 joints) instead of one step per level (8): fewer
+# numpy calls, which is what a single pose costs (the refiner's one-frame pose: 230 -> 100 us).
+# Beyond it the doubling's extra products cost more than the calls they save.
+POINTER_DOUBLING_MAX_POSES = 4
+JUMPS = pointer_jumps(PARENTS)
 
 
 def forward_kinematics(local_rots: np.ndarray, rest_joints: np.ndarray,
@@ -22,18 +29,39 @@ def forward_kinematics(local_rots: np.ndarray, rest_joints: np.ndarray,
     rest_joints = np.asarray(rest_joints, dtype=np.float64)
     batch = np.broadcast_shapes(local_rots.shape[:-3], rest_joints.shape[:-2])
     offsets = rest_joints - rest_joints[..., np.maximum(parents, 0), :]      # broadcast in the products
+    root = rest_joints[..., 0, :] + (0.0 if trans is None else np.asarray(trans, dtype=np.float64))
+    if parents is PARENTS and int(np.prod(batch)) <= POINTER_DOUBLING_MAX_POSES:
+        return _forward_kinematics_doubling(local_rots, offsets, root, batch)
     n = len(parents)
     G = np.empty(batch + (n, 3, 3))
     J = np.empty(batch + (n, 3))
     G[..., 0, :, :] = local_rots[..., 0, :, :]
-    J[..., 0, :] = rest_joints[..., 0, :] + (0.0 if trans is None else np.asarray(trans, dtype=np.float64))
-    # One level of the tree at a time (the refiner builds a pose per residual evaluation).
+    J[..., 0, :] = root
+    # One level of the tree at a time: a whole level's joints in each product.
     for level in (LEVELS if parents is PARENTS else depth_levels(parents)):
         p = parents[level]
         Gp = G[..., p, :, :]
         G[..., level, :, :] = Gp @ local_rots[..., level, :, :]
         J[..., level, :] = J[..., p, :] + (Gp @ offsets[..., level, :, None])[..., 0]
     return G, J
+
+
+def _forward_kinematics_doubling(local_rots, offsets, root, batch):
+    """forward_kinematics by pointer doubling: every joint's transform (rotation, position in
+    its parent's frame) is composed with its 2^k-th ancestor's at step k; index J is an identity
+    every finished chain points at (core.skeleton.pointer_jumps)."""
+    n = len(PARENTS)
+    G = np.empty(batch + (n + 1, 3, 3))
+    J = np.zeros(batch + (n + 1, 3, 1))
+    G[..., :n, :, :] = local_rots
+    G[..., n, :, :] = np.eye(3)
+    J[..., 1:n, :, 0] = offsets[..., 1:, :]
+    J[..., 0, :, 0] = root
+    for jump in JUMPS:
+        G_up = G[..., jump, :, :]
+        J = J[..., jump, :, :] + G_up @ J
+        G = G_up @ G
+    return G[..., :n, :, :], J[..., :n, :, 0]
 
 
 def global_to_local(global_rots: np.ndarray, parents: np.ndarray = PARENTS) -> np.ndarray:

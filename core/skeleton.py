@@ -141,5 +141,18 @@ def depth_levels(parents: np.ndarray = PARENTS) -> list[np.ndarray]:
     return [np.flatnonzero(depth == d) for d in range(1, depth.max() + 1)]
 
 
+def pointer_jumps(parents: np.ndarray = PARENTS) -> list[np.ndarray]:
+    """Tables for composing every joint's chain of transforms by pointer doubling: entry k maps
+    each joint to its 2^k-th ancestor, with index J (one past the joints) standing for "above
+    the root" and mapping to itself; as many entries as the deepest chain needs."""
+    n = len(parents)
+    jump = np.append(np.where(parents < 0, n, parents), n)
+    depth = int(ancestors(parents).sum(1).max())          # joints in the longest chain
+    tables = [jump]
+    while 2 ** len(tables) < depth:
+        tables.append(tables[-1][tables[-1]])
+    return tables
+
+
 ANCESTORS = ancestors()
 LEVELS = depth_levels()

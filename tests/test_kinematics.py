@@ -40,6 +40,23 @@ def test_fk_matches_hand_built_arm_chain(template, rng):
             np.testing.assert_allclose(J[f, JOINT_INDEX[b]], pos, atol=1e-12)
 
 
+def test_fk_by_pointer_doubling_matches_level_by_level(template, rng):
+    """A few poses go through the pointer-doubling path, more through the levels; same numbers,
+    with a per-pose rest skeleton and a translation too."""
+    from core.skeleton import pointer_jumps
+    assert len(pointer_jumps()) == 4                   # chains of up to 9 joints: 2^4 >= 9
+    assert [len(t) for t in pointer_jumps(np.array([-1, 0, 1]))] == [4, 4]
+    levels = PARENTS.copy()                            # not PARENTS itself: the level-by-level path
+    for shape in [(), (3,), (2, 2)]:
+        local = random_local_rotations(rng, int(np.prod(shape)), max_angle=1.5).reshape(shape + (NUM_JOINTS, 3, 3))
+        trans = rng.normal(size=shape + (3,))
+        rest = template.rest_joints * rng.uniform(0.9, 1.1, size=shape + (1, 1))
+        G, J = kin.forward_kinematics(local, rest, trans)
+        G_ref, J_ref = kin.forward_kinematics(local, rest, trans, parents=levels)
+        np.testing.assert_allclose(G, G_ref, atol=1e-12)
+        np.testing.assert_allclose(J, J_ref, atol=1e-12)
+
+
 def test_fk_identity_is_rest_and_keeps_bone_lengths(template, rng):
     rest = template.rest_joints
     G, J = kin.forward_kinematics(np.tile(np.eye(3), (NUM_JOINTS, 1, 1)), rest)
