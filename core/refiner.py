@@ -29,8 +29,10 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from scipy.linalg import lapack
 from scipy.optimize import least_squares
 
 from .acceleration import ACC_SPAN_S, span_frames
@@ -96,6 +98,7 @@ class FrameObservations:
 
 
 OWNER = np.concatenate([np.repeat(np.arange(1, NUM_JOINTS), 3), np.zeros(3, int)])   # joint of each angle
+ANGLE_ANCESTORS = ANCESTORS[:, OWNER]              # (24, 72): the angles that move each joint
 
 
 # Axis index (0 x, 1 y, 2 z) of each joint's first, second and third Euler rotation.
@@ -116,7 +119,8 @@ class Pose:
         n = np.arange(NUM_JOINTS)
         i1, i2, i3 = ORDER_AXES.T
         # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
-        R1, R2, R3 = (axis_rotations(i, angles[n, i]) for i in (i1, i2, i3))
+        R = axis_rotations(ORDER_AXES, angles[n[:, None], ORDER_AXES])          # (24, 3 rotations, 3, 3)
+        R1, R2, R3 = R[:, 0], R[:, 1], R[:, 2]
         R32 = R3 @ R2
         local = R32 @ R1
         local[0] = root_init @ local[0]
@@ -135,30 +139,32 @@ class Pose:
         self.pivots = np.concatenate([np.repeat(self.J[1:], 3, 0), np.repeat(self.J[:1], 3, 0)])
         self.owner = OWNER
 
+    @cached_property
+    def skew(self) -> np.ndarray:
+        """[axis]x of every angle, (72, 3, 3): only the Jacobians need it."""
+        x, y, z = self.axes.T
+        skew = np.zeros((len(self.axes), 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -z, y, -x
+        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = z, -y, x
+        return skew
+
     def attached(self, joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:
         return self.J[joints] + np.einsum("nab,nb->na", self.G[joints], offsets)
 
     def point_jacobian(self, points: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """d point / d params, (P, 3, NP): rotations turn points below them; translation moves all."""
-        mask = ANCESTORS[joints][:, self.owner]                                  # (P, 72)
-        v = points[:, None] - self.pivots[None]                                  # (P, 72, 3)
-        a = self.axes
-        d = np.stack([a[:, 1] * v[..., 2] - a[:, 2] * v[..., 1],                  # axes x v, by components
-                      a[:, 2] * v[..., 0] - a[:, 0] * v[..., 2],                  # (np.cross is slow here)
-                      a[:, 0] * v[..., 1] - a[:, 1] * v[..., 0]], -1)
+        """d point / d params, (P, 3, NP): an angle turns the points below it about its axis,
+        axis x (point - pivot); translation moves all."""
+        mask = ANGLE_ANCESTORS[joints]                                           # (P, 72)
+        pivot_term = np.einsum("kab,kb->ka", self.skew, self.pivots)             # axis x pivot, (72, 3)
+        d = (self.skew.reshape(-1, 3) @ points.T).reshape(len(self.axes), 3, -1) - pivot_term[..., None]
         jac = np.zeros((len(points), 3, NP))
-        jac[:, :, :ROOT_TRANSLATION.start] = np.swapaxes(d * mask[..., None], 1, 2)
+        jac[:, :, :ROOT_TRANSLATION.start] = d.transpose(2, 1, 0) * mask[:, None, :]
         jac[:, :, ROOT_TRANSLATION] = np.eye(3)
         return jac
 
     def rotation_jacobian(self, bones: np.ndarray) -> np.ndarray:
-        """d G_bone / d params, (N, 3, 3, NP)."""
-        mask = ANCESTORS[bones][:, self.owner]                                   # (N, 72)
-        skew = np.zeros((len(self.axes), 3, 3))
-        x, y, z = self.axes.T
-        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -z, y, -x
-        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = z, -y, x
-        d = np.einsum("kab,nbc->nkac", skew, self.G[bones]) * mask[..., None, None]
+        """d G_bone / d params, (N, 3, 3, NP): [axis]x G_bone for the angles above the bone."""
+        d = (self.skew @ self.G[bones][:, None]) * ANGLE_ANCESTORS[bones][..., None, None]   # (N, 72, 3, 3)
         jac = np.zeros((len(bones), 3, 3, NP))
         jac[..., :ROOT_TRANSLATION.start] = np.moveaxis(d, 1, -1)      # translation turns no bone
         return jac
@@ -289,11 +295,13 @@ def bounded_lm(fun, jac, x0, lower, upper, iterations, damping=1e-3):
         Af = A[np.ix_(free, free)]
         step = np.zeros_like(x)
         d = np.diag(Af)
-        try:
-            step[free] = -np.linalg.solve(Af + lam * np.diag(np.maximum(d, 1e-9 * max(d.max(), 1.0))), g[free])
-        except np.linalg.LinAlgError:
+        # The damped normal matrix is symmetric positive definite: a Cholesky solve (LAPACK's
+        # posv, half the time of a general solve); info > 0 where it is not (numerically).
+        _, solution, info = lapack.dposv(Af + lam * np.diag(np.maximum(d, 1e-9 * max(d.max(), 1.0))), -g[free])
+        if info != 0:
             lam *= 10.0
             continue
+        step[free] = solution
         x_new = np.clip(x + step, lower, upper)
         r_new = fun(x_new)
         cost_new = r_new @ r_new
