@@ -106,38 +106,45 @@ ORDER_AXES = np.array([[_AXIS[c] for c in (ROOT_ORDER if j == 0 else EULER_ORDER
 
 
 class Pose:
-    """Forward kinematics of one parameter vector, with what the Jacobian needs.
+    """Forward kinematics of one parameter vector, with what the Jacobian needs (computed
+    when first asked for: the residuals of a refused step never need it).
 
-    Batched over joints (one level of the tree at a time): building a Pose is the
-    refiner's inner loop, run once per residual evaluation."""
+    Batched over joints: building a Pose is the refiner's inner loop, run once per
+    residual evaluation."""
 
     def __init__(self, params: np.ndarray, rest: np.ndarray, root_init: np.ndarray):
         angles = np.empty((NUM_JOINTS, 3))
         angles[1:] = params[JOINT_ANGLES].reshape(NUM_JOINTS - 1, 3)
         angles[0] = params[ROOT_ANGLES]
         self.trans = params[ROOT_TRANSLATION]
+        # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
+        R = axis_rotations(ORDER_AXES, angles[np.arange(NUM_JOINTS)[:, None], ORDER_AXES])   # (24, 3, 3, 3)
+        self._R3, self._R32 = R[:, 2], R[:, 2] @ R[:, 1]
+        local = self._R32 @ R[:, 0]
+        local[0] = root_init @ local[0]
+        self.local, self.root_init = local, root_init
+        self.G, self.J = forward_kinematics(local, rest, self.trans - rest[0])      # the root at trans
+        self.owner = OWNER
+
+    @cached_property
+    def axes(self) -> np.ndarray:
+        """World axis of every angle, (72, 3) in parameter order: angle 3 turns about base e3,
+        angle 2 about base R3 e2, angle 1 about base R3 R2 e1 (base: the parent's global frame;
+        the root's is root_init)."""
         n = np.arange(NUM_JOINTS)
         i1, i2, i3 = ORDER_AXES.T
-        # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
-        R = axis_rotations(ORDER_AXES, angles[n[:, None], ORDER_AXES])          # (24, 3 rotations, 3, 3)
-        R1, R2, R3 = R[:, 0], R[:, 1], R[:, 2]
-        R32 = R3 @ R2
-        local = R32 @ R1
-        local[0] = root_init @ local[0]
-        self.local = local
-        G, J = forward_kinematics(local, rest, self.trans - rest[0])      # the root at trans
-        self.G, self.J = G, J
-        # World axis of every angle: angle 3 turns about base e3, angle 2 about base R3 e2,
-        # angle 1 about base R3 R2 e1 (base: the parent's global frame; the root's is root_init).
-        base = G[np.maximum(PARENTS, 0)]
-        base[0] = root_init
+        base = self.G[np.maximum(PARENTS, 0)]
+        base[0] = self.root_init
         axes = np.empty((NUM_JOINTS, 3, 3))
         axes[n, i3] = base[n, :, i3]
-        axes[n, i2] = (base @ R3)[n, :, i2]
-        axes[n, i1] = (base @ R32)[n, :, i1]
-        self.axes = np.concatenate([axes[1:].reshape(-1, 3), axes[0]])          # (72, 3), parameter order
-        self.pivots = np.concatenate([np.repeat(self.J[1:], 3, 0), np.repeat(self.J[:1], 3, 0)])
-        self.owner = OWNER
+        axes[n, i2] = (base @ self._R3)[n, :, i2]
+        axes[n, i1] = (base @ self._R32)[n, :, i1]
+        return np.concatenate([axes[1:].reshape(-1, 3), axes[0]])
+
+    @cached_property
+    def pivots(self) -> np.ndarray:
+        """The point each angle turns about (its joint), (72, 3)."""
+        return np.concatenate([np.repeat(self.J[1:], 3, 0), np.repeat(self.J[:1], 3, 0)])
 
     @cached_property
     def skew(self) -> np.ndarray:
