@@ -199,9 +199,7 @@ def axis_rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
 
 def euler_to_matrix(angles: np.ndarray, order: str = "XYZ") -> np.ndarray:
     """(..., 3) angles about (X, Y, Z) applied in `order` -> (..., 3, 3)."""
-    i, j, k = _check_order(order)
-    angles = np.asarray(angles, dtype=np.float64)
-    return axis_rotation(k, angles[..., k]) @ axis_rotation(j, angles[..., j]) @ axis_rotation(i, angles[..., i])
+    return _euler_to_matrix(angles, *_check_order(order))
 
 
 def matrix_to_euler(R: np.ndarray, order: str = "XYZ") -> np.ndarray:
@@ -210,41 +208,69 @@ def matrix_to_euler(R: np.ndarray, order: str = "XYZ") -> np.ndarray:
 
     At gimbal lock (middle angle +-90 degrees) the last angle is set to zero and
     the first absorbs the remaining freedom, so the matrix round trip holds."""
-    i, j, k = _check_order(order)
-    R = np.asarray(R, dtype=np.float64)
-    # +1 for cyclic orders (XYZ, YZX, ZXY), -1 for the others.
-    s = 1.0 if (j - i) % 3 == 1 else -1.0
-    cos_b = np.hypot(R[..., i, i], R[..., j, i])
-    b = np.arctan2(-s * R[..., k, i], cos_b)          # well conditioned even near +-90 degrees
-    locked = cos_b < 1e-9
-    # Gimbal lock: R = Rk(c) Rj(+-90) Ri(a) depends on a -/+ c only; aim for c = 0.
-    a = np.where(locked, np.arctan2(-s * R[..., j, k], R[..., j, j]),
-                 np.arctan2(s * R[..., k, j], R[..., k, k]))
-    # The last angle from what remains, so euler_to_matrix(result) == R to rounding.
-    rest = R @ np.swapaxes(axis_rotation(i, a), -1, -2) @ np.swapaxes(axis_rotation(j, b), -1, -2)
-    k1, k2 = (k + 1) % 3, (k + 2) % 3
-    c = np.arctan2(rest[..., k2, k1], rest[..., k1, k1])
-    out = np.empty(R.shape[:-2] + (3,))
-    out[..., i], out[..., j], out[..., k] = a, b, c
-    return out
+    return _matrix_to_euler(R, *_check_order(order))
 
 
 def euler_to_matrix_per_joint(angles: np.ndarray, orders: list[str] | tuple[str, ...]) -> np.ndarray:
     """(..., J, 3) angles with one Euler order per joint -> (..., J, 3, 3)."""
-    angles = np.asarray(angles, dtype=np.float64)
-    out = np.empty(angles.shape[:-1] + (3, 3))
-    for order in set(orders):
-        idx = [n for n, o in enumerate(orders) if o == order]
-        out[..., idx, :, :] = euler_to_matrix(angles[..., idx, :], order)
-    return out
+    return _euler_to_matrix(angles, *_order_axes(orders))
 
 
 def matrix_to_euler_per_joint(R: np.ndarray, orders: list[str] | tuple[str, ...]) -> np.ndarray:
+    """(..., J, 3, 3) -> (..., J, 3) angles, one Euler order per joint (as matrix_to_euler)."""
+    return _matrix_to_euler(R, *_order_axes(orders))
+
+
+def _order_axes(orders) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per joint, the axes of its order's first, second and third rotation, (J,) each."""
+    return tuple(np.array(a) for a in zip(*(_check_order(o) for o in orders)))
+
+
+def _entry(M: np.ndarray, row, col) -> np.ndarray:
+    """M[..., row, col]; row, col ints, or int arrays with one entry per joint (the last
+    leading axis)."""
+    if np.ndim(row) == 0 and np.ndim(col) == 0:
+        return M[..., row, col]
+    return M[..., np.arange(len(row)), row, col]
+
+
+def _component(v: np.ndarray, axis) -> np.ndarray:
+    """v[..., axis]; axis an int, or an int array with one entry per joint."""
+    return v[..., axis] if np.ndim(axis) == 0 else v[..., np.arange(len(axis)), axis]
+
+
+def _euler_to_matrix(angles, i, j, k):
+    """Euler angles about axes (i, j, k) applied in that order (ints, or int arrays per joint)."""
+    angles = np.asarray(angles, dtype=np.float64)
+
+    def about(axis):
+        return axis_rotations(np.broadcast_to(axis, angles.shape[:-1]), _component(angles, axis))
+    return about(k) @ about(j) @ about(i)
+
+
+def _matrix_to_euler(R, i, j, k):
+    """Inverse of _euler_to_matrix (see matrix_to_euler); i, j, k ints or int arrays per joint."""
     R = np.asarray(R, dtype=np.float64)
-    out = np.empty(R.shape[:-2] + (3,))
-    for order in set(orders):
-        idx = [n for n, o in enumerate(orders) if o == order]
-        out[..., idx, :] = matrix_to_euler(R[..., idx, :, :], order)
+    # +1 for cyclic orders (XYZ, YZX, ZXY), -1 for the others.
+    s = np.where((np.asarray(j) - i) % 3 == 1, 1.0, -1.0)
+    cos_b = np.hypot(_entry(R, i, i), _entry(R, j, i))
+    b = np.arctan2(-s * _entry(R, k, i), cos_b)          # well conditioned even near +-90 degrees
+    locked = cos_b < 1e-9
+    # Gimbal lock: R = Rk(c) Rj(+-90) Ri(a) depends on a -/+ c only; aim for c = 0.
+    a = np.where(locked, np.arctan2(-s * _entry(R, j, k), _entry(R, j, j)),
+                 np.arctan2(s * _entry(R, k, j), _entry(R, k, k)))
+    # The last angle from what remains, so euler_to_matrix(result) == R to rounding.
+    shape = R.shape[:-2]
+    rest = R @ np.swapaxes(axis_rotations(np.broadcast_to(i, shape), a), -1, -2) \
+        @ np.swapaxes(axis_rotations(np.broadcast_to(j, shape), b), -1, -2)
+    k1, k2 = (np.asarray(k) + 1) % 3, (np.asarray(k) + 2) % 3
+    c = np.arctan2(_entry(rest, k2, k1), _entry(rest, k1, k1))
+    out = np.empty(shape + (3,))
+    if np.ndim(i) == 0:
+        out[..., i], out[..., j], out[..., k] = a, b, c
+    else:
+        joint = np.arange(len(i))
+        out[..., joint, i], out[..., joint, j], out[..., joint, k] = a, b, c
     return out
 
 
