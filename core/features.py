@@ -8,6 +8,11 @@ seven key bone lengths. Unobserved IMU frames carry zeros (the network was
 trained with such dropouts); detected-nothing frames carry zero confidence.
 InputLayout names the parts' slices; core.capture.TakeInputs.features builds
 the vector for a take.
+
+A network may also say (config `keypoint_frame: "torso"`) that it takes its
+keypoints relative to the torso's centre in the image (`centre_keypoints`),
+applied at its input like the column scale: where the performer stands in
+the picture is then not something the network has to learn to ignore.
 """
 from __future__ import annotations
 
@@ -17,6 +22,10 @@ import numpy as np
 
 NUM_KEY_BONES = 7
 ACC_INPUT_SCALE = 30.0         # m/s^2 per unit the network sees (core.network and training/model.py)
+KEYPOINT_FRAMES = ("camera", "torso")
+TORSO_LANDMARKS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
+# Torso-relative Z=1 offsets times a typical capture distance (m): about metric, about unit size.
+CENTRED_KEYPOINT_SCALE = 4.0
 
 
 @dataclass(frozen=True)
@@ -82,4 +91,28 @@ def assemble(canonical_kp: np.ndarray, confidence: np.ndarray, bone_ori: np.ndar
     x[:, layout.orientations] = np.asarray(bone_ori).reshape(F, -1)
     x[:, layout.accelerations] = np.asarray(acc).reshape(F, -1)
     x[:, layout.bone_lengths] = np.asarray(key_bone_lengths, dtype=np.float64)
+    return x
+
+
+def torso_keypoints(keypoint_names: tuple[str, ...]) -> list[int]:
+    """Indices of TORSO_LANDMARKS among a marker set's landmark names."""
+    missing = [n for n in TORSO_LANDMARKS if n not in keypoint_names]
+    if missing:
+        raise ValueError(f"the marker set has no {', '.join(missing)} keypoint")
+    return [keypoint_names.index(n) for n in TORSO_LANDMARKS]
+
+
+def centre_keypoints(x: np.ndarray, layout: InputLayout, torso: list[int]) -> np.ndarray:
+    """(..., D) network inputs -> a copy whose keypoints are relative to the confidence-weighted
+    centre of the torso keypoints (all keypoints where no torso one was seen), times
+    CENTRED_KEYPOINT_SCALE. Unseen keypoints stay zero; so do frames where nothing was seen."""
+    x = np.array(x, copy=True)
+    kp = x[..., layout.keypoints].reshape(*x.shape[:-1], -1, 2)
+    conf = np.clip(x[..., layout.confidence], 0.0, None)
+    w_torso = conf[..., torso]
+    centre_torso = (w_torso[..., None] * kp[..., torso, :]).sum(-2) / np.maximum(w_torso.sum(-1), 1e-9)[..., None]
+    centre_all = (conf[..., None] * kp).sum(-2) / np.maximum(conf.sum(-1), 1e-9)[..., None]
+    centre = np.where(w_torso.sum(-1, keepdims=True) > 0, centre_torso, centre_all)
+    centred = np.where(conf[..., None] > 0, (kp - centre[..., None, :]) * CENTRED_KEYPOINT_SCALE, 0.0)
+    x[..., layout.keypoints] = centred.reshape(*x.shape[:-1], -1)
     return x

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .features import InputLayout
+from .features import KEYPOINT_FRAMES, InputLayout, centre_keypoints, torso_keypoints
 from .kinematics import forward_kinematics
+from .markers import MARKER_SETS
 from .rotations import rot6d_to_matrix
 from .skeleton import JOINT_INDEX, NUM_JOINTS
 
@@ -49,15 +50,20 @@ class NetworkOutput:
         return cls(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)))
 
 
-def _sigmoid(x):
-    return 0.5 * (1.0 + np.tanh(0.5 * x))
-
-
 @dataclass
 class _Lstm:
-    w_ih: np.ndarray      # (4H, in)
+    w_ih: np.ndarray      # (4H, in), PyTorch's gate order i, f, g, o
     w_hh: np.ndarray      # (4H, H)
     b: np.ndarray         # (4H,)
+
+    def __post_init__(self):
+        # sigmoid(x) = (1 + tanh(x / 2)) / 2: with the i, f and o rows halved, one tanh over all
+        # four gates gives every gate (a frame's step is a handful of numpy calls, not twenty).
+        half = np.ones(4 * self.hidden, self.b.dtype)
+        half[: 2 * self.hidden] = half[3 * self.hidden:] = 0.5
+        self._w_ih_t = (self.w_ih * half[:, None]).T
+        self._w_hh_t = (self.w_hh * half[:, None]).T
+        self._b = self.b * half
 
     @property
     def hidden(self) -> int:
@@ -67,14 +73,13 @@ class _Lstm:
         """x (T, in) -> (T, H), final (h, c)."""
         H = self.hidden
         h, c = state if state is not None else (np.zeros(H, x.dtype), np.zeros(H, x.dtype))
-        pre = x @ self.w_ih.T + self.b                       # input part for all frames at once
+        pre = x @ self._w_ih_t + self._b                     # input part for all frames at once
         out = np.empty((len(x), H), x.dtype)
-        w_hh_t = self.w_hh.T
         for t in range(len(x)):
-            g = pre[t] + h @ w_hh_t
-            i, f, gg, o = _sigmoid(g[:H]), _sigmoid(g[H:2 * H]), np.tanh(g[2 * H:3 * H]), _sigmoid(g[3 * H:])
-            c = f * c + i * gg
-            h = o * np.tanh(c)
+            z = np.tanh(pre[t] + h @ self._w_hh_t)
+            s = 0.5 + 0.5 * z                                # sigmoid of the i, f, o gates
+            c = s[H:2 * H] * c + s[:H] * z[2 * H:3 * H]
+            h = s[3 * H:] * np.tanh(c)
             out[t] = h
         return out, (h, c)
 
@@ -129,8 +134,16 @@ class HybridCapNetwork:
         self.input_size = layout.size
         self._column_scale = layout.column_scale(self.config.get("use_keypoints", True),
                                                  self.config.get("use_bone_lengths", True)).astype(dtype)
+        self._layout = layout
+        frame = self.config.get("keypoint_frame", "camera")
+        if frame not in KEYPOINT_FRAMES:
+            raise InputError(f"network keypoint_frame {frame!r} is not one of {', '.join(KEYPOINT_FRAMES)}",
+                             path=str(path))
+        self._torso = torso_keypoints(tuple(n for _, n in MARKER_SETS[self.marker_set])) if frame == "torso" else None
 
     def _mask(self, x):
+        if self._torso is not None:
+            x = centre_keypoints(x, self._layout, self._torso).astype(self.dtype)
         return x * self._column_scale
 
     def run(self, x: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):

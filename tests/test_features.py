@@ -35,3 +35,31 @@ def test_network_input_layout(template, rng):
     np.testing.assert_allclose(A[0], acc[0] @ R_i2c.T, atol=1e-5)
     assert not A[3, 1].any() and not ori[3, 1].any() and A[3, 0].any()
     np.testing.assert_allclose(x[:, -7:], np.broadcast_to(template.key_bone_lengths, (F, 7)), rtol=1e-6)
+
+
+def test_centred_keypoints_ignore_where_the_performer_stands(rng):
+    from core.markers import BLAZEPOSE_33
+    M, N = 33, 4
+    layout = features.InputLayout(M, N)
+    torso = features.torso_keypoints(tuple(n for _, n in BLAZEPOSE_33))
+    assert torso == [11, 12, 23, 24]
+    kp = rng.uniform(-0.2, 0.2, size=(3, M, 2))
+    conf = rng.uniform(0.5, 1.0, size=(3, M))
+    conf[1, torso] = 0.0                               # frame 1: no torso keypoint seen
+    conf[2] = 0.0                                      # frame 2: nobody
+    conf[0, 5] = 0.0                                   # an unseen keypoint stays zero
+    x = features.assemble(kp, conf, np.zeros((3, N, 3, 3)), np.zeros((3, N, 3)), np.ones(7))
+    moved = features.assemble(kp + [0.3, -0.1], conf, np.zeros((3, N, 3, 3)), np.zeros((3, N, 3)), np.ones(7))
+    a = features.centre_keypoints(x, layout, torso)
+    np.testing.assert_allclose(a, features.centre_keypoints(moved, layout, torso), atol=1e-6)
+    centred = a[:, layout.keypoints].reshape(3, M, 2)
+    w = conf[0, torso]
+    expected = (kp[0] - (w[:, None] * kp[0, torso]).sum(0) / w.sum()) * features.CENTRED_KEYPOINT_SCALE
+    expected[5] = 0.0
+    np.testing.assert_allclose(centred[0], expected, atol=1e-6)
+    seen = conf[1] > 0                                 # frame 1 falls back on all the seen keypoints
+    np.testing.assert_allclose((conf[1][:, None] * centred[1]).sum(0), 0.0, atol=1e-5)
+    assert np.all(centred[1, ~seen] == 0) and np.all(centred[2] == 0)
+    np.testing.assert_array_equal(a[:, layout.confidence], x[:, layout.confidence])   # the rest unchanged
+    np.testing.assert_array_equal(x[:, layout.keypoints], features.assemble(
+        kp, conf, np.zeros((3, N, 3, 3)), np.zeros((3, N, 3)), np.ones(7))[:, layout.keypoints])  # no side effect

@@ -24,8 +24,8 @@ def _net(tmp_path, **cfg):
 
 
 @pytest.mark.parametrize("cfg", [{}, {"skip": False}, {"fc_head": True}, {"num_imus": 0},
-                                 {"use_keypoints": False, "use_bone_lengths": False}],
-                         ids=["hybridcap", "no-skip", "transpose-fc", "rgb-only", "imu-only-no-bones"])
+                                 {"use_keypoints": False, "use_bone_lengths": False}, {"keypoint_frame": "torso"}],
+                         ids=["hybridcap", "no-skip", "transpose-fc", "rgb-only", "imu-only-no-bones", "torso-keypoints"])
 def test_numpy_matches_torch_batch_and_streaming(tmp_path, template, cfg):
     model, net = _net(tmp_path, **cfg)
     rng = np.random.default_rng(1)

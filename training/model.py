@@ -24,7 +24,8 @@ import torch
 from torch import nn
 
 # The input layout, joint split and output scales are the product's: one definition, in core.
-from core.features import InputLayout
+from core.features import InputLayout, centre_keypoints, torso_keypoints
+from core.markers import BLAZEPOSE_33
 from core.network import BODY_JOINTS, LIMB_JOINTS, POSITION_SCALE, ROOT_OFFSET, TRANSLATION_SCALE
 from core.skeleton import NUM_JOINTS, PARENTS
 
@@ -40,6 +41,7 @@ class NetConfig:
     fc_head: bool = False
     use_bone_lengths: bool = True
     use_keypoints: bool = True
+    keypoint_frame: str = "camera"  # or "torso": core.features.centre_keypoints at the input
 
     @property
     def input_size(self) -> int:
@@ -115,10 +117,15 @@ class HybridCapNet(nn.Module):
         self.root = ResidualRecurrentBlock(d + 3 * (NUM_JOINTS - 1), cfg.hidden, 3, **blk)
 
     def mask_input(self, x: torch.Tensor) -> torch.Tensor:
-        """Scale accelerations to about unit size (as TransPose) and zero the inputs an
-        ablation does without (the input layout stays fixed)."""
-        scale = InputLayout(self.cfg.num_markers, self.cfg.num_imus).column_scale(self.cfg.use_keypoints,
-                                                                                   self.cfg.use_bone_lengths)
+        """Keypoints relative to the torso where the config says so, accelerations scaled to about
+        unit size (as TransPose), and zeros for the inputs an ablation does without (the input
+        layout stays fixed)."""
+        layout = InputLayout(self.cfg.num_markers, self.cfg.num_imus)
+        if self.cfg.keypoint_frame == "torso":      # an input transform: numpy, the product's own code
+            torso = torso_keypoints(tuple(n for _, n in BLAZEPOSE_33))
+            x = torch.as_tensor(centre_keypoints(x.detach().cpu().numpy(), layout, torso), dtype=x.dtype,
+                                device=x.device)
+        scale = layout.column_scale(self.cfg.use_keypoints, self.cfg.use_bone_lengths)
         return x * torch.as_tensor(scale, dtype=x.dtype, device=x.device)
 
     def forward(self, x: torch.Tensor, rest: torch.Tensor, state: dict | None = None):
