@@ -162,10 +162,11 @@ class Pose:
         """d point / d params, (P, 3, NP): an angle turns the points below it about its axis,
         axis x (point - pivot); translation moves all."""
         mask = ANGLE_ANCESTORS[joints]                                           # (P, 72)
-        pivot_term = np.einsum("kab,kb->ka", self.skew, self.pivots)             # axis x pivot, (72, 3)
-        d = (self.skew.reshape(-1, 3) @ points.T).reshape(len(self.axes), 3, -1) - pivot_term[..., None]
+        by_component = self.skew.transpose(1, 0, 2)                              # (3, 72, 3)
+        pivot_term = np.einsum("kab,kb->ak", self.skew, self.pivots)             # axis x pivot, (3, 72)
+        d = (points @ by_component.reshape(-1, 3).T).reshape(len(points), 3, -1) - pivot_term
         jac = np.zeros((len(points), 3, NP))
-        jac[:, :, :ROOT_TRANSLATION.start] = d.transpose(2, 1, 0) * mask[:, None, :]
+        jac[:, :, :ROOT_TRANSLATION.start] = d * mask[:, None, :]
         jac[:, :, ROOT_TRANSLATION] = np.eye(3)
         return jac
 
