@@ -11,7 +11,7 @@ from core.poses import canonical_pose
 from core.rotations import angle_between, axis_rotation
 from core.skeleton import JOINT_INDEX, KEY_BONE_NAMES, key_bone_lengths
 from training import augment
-from training.dataset import GenerationConfig, generate, iter_sequences, read_index
+from training.dataset import GenerationConfig, generate, iter_sequences, read_index, sequence_count
 from training.imu_synth import ImuNoise, synthesize_acceleration, synthesize_imus
 
 
@@ -98,6 +98,12 @@ def test_generation_is_deterministic_and_streams(template, tmp_path, rng):
     assert seen.mean() > 0.5
     assert np.median(np.linalg.norm(s["kp_pixels"][0, seen, 15] - px[seen], axis=1)) < 0.05 * intr.height
     assert read_index(tmp_path / "a")["config"]["seed"] == 7
+    # Two generations (seeds 7 and 8) train as one dataset: every sequence of both, shuffled together.
+    both = [tmp_path / "a", tmp_path / "c"]
+    assert sequence_count(both) == 2 * a["sequences"]
+    pixels = [seq["kp_pixels"] for seq in iter_sequences(both, np.random.default_rng(0))]
+    assert len(pixels) == 2 * a["sequences"]
+    assert {p.tobytes() for p in pixels} == {seq["kp_pixels"].tobytes() for d in both for seq in iter_sequences(d)}
 
 
 def test_streaming_holds_one_shard_at_a_time(template, tmp_path, rng):

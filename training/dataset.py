@@ -204,14 +204,24 @@ def read_index(data_dir) -> dict:
     return json.loads((Path(data_dir) / "index.json").read_text())
 
 
-def iter_sequences(data_dir, shuffle_rng: np.random.Generator | None = None) -> Iterator[dict]:
-    """Sequences one at a time; only one shard is in memory at once."""
-    index = read_index(data_dir)
-    order = list(range(len(index["shards"])))
+def data_folders(data) -> list[Path]:
+    """A dataset folder, or a list of them (e.g. two generations with different seeds)."""
+    return [Path(d) for d in ([data] if isinstance(data, (str, Path)) else data)]
+
+
+def sequence_count(data) -> int:
+    return sum(read_index(d)["sequences"] for d in data_folders(data))
+
+
+def iter_sequences(data, shuffle_rng: np.random.Generator | None = None) -> Iterator[dict]:
+    """Sequences one at a time from a dataset folder or a list of them (their shards shuffled
+    together); only one shard is in memory at once."""
+    shards = [folder / shard["file"] for folder in data_folders(data) for shard in read_index(folder)["shards"]]
+    order = list(range(len(shards)))
     if shuffle_rng is not None:
         shuffle_rng.shuffle(order)
     for i in order:
-        with np.load(Path(data_dir) / index["shards"][i]["file"]) as shard:
+        with np.load(shards[i]) as shard:
             arrays = {k: shard[k] for k in shard.files}
         seqs = list(range(len(next(iter(arrays.values())))))
         if shuffle_rng is not None:

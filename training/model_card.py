@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import read_index
+from .dataset import data_folders, read_index, sequence_count
 from .evaluate import evaluate_weights
 from .export import export_arrays, load_checkpoint
 
@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     cfg = json.loads((args.main / "config.json").read_text())
     log = [json.loads(line) for line in (args.main / "metrics.jsonl").read_text().splitlines()]
-    train_index = read_index(cfg["train_data"])
+    train_index = read_index(data_folders(cfg["train_data"])[0]) | {"sequences": sequence_count(cfg["train_data"])}
     meta = {"data": "CMU Graphics Lab Motion Capture Database (train split), synthetic observations",
             "licence": "weights: GPL-3.0-or-later with the code; trained only on CMU data, whose terms allow products",
             "epochs": len(log), "train_sequences": train_index["sequences"]}

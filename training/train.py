@@ -27,14 +27,14 @@ from core.imu_sites import SITE_NAMES
 from core.template import load_template
 
 from .data import batches, collate, view_arrays
-from .dataset import iter_sequences, read_index
+from .dataset import iter_sequences, sequence_count
 from .losses import phase_loss
 from .model import HybridCapNet, NetConfig
 
 
 @dataclass
 class TrainConfig:
-    train_data: str = "datasets/synth/train"
+    train_data: str | list = "datasets/synth/train"   # a dataset folder, or a list of them
     val_data: str = "datasets/synth/val"
     out: str = "runs/small"
     net: dict = field(default_factory=dict)
@@ -117,7 +117,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict:
         model.load_state_dict(init["model"])
     if rank == 0:
         (out / "config.json").write_text(json.dumps({**cfg.__dict__, "net": net_cfg.to_dict()}, indent=2))
-    steps_total = read_index(cfg.train_data)["sequences"] // (cfg.batch_size * world) + 1
+    steps_total = sequence_count(cfg.train_data) // (cfg.batch_size * world) + 1
     metrics = {}
     for epoch in range(start_epoch, len(schedule)):
         phase = schedule[epoch]
