@@ -124,7 +124,6 @@ class Pose:
         local[0] = root_init @ local[0]
         self.local, self.root_init = local, root_init
         self.G, self.J = forward_kinematics(local, rest, self.trans - rest[0])      # the root at trans
-        self.owner = OWNER
 
     @cached_property
     def axes(self) -> np.ndarray:
