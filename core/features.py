@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .markers import MARKER_SETS
+
 NUM_KEY_BONES = 7
 ACC_INPUT_SCALE = 30.0         # m/s^2 per unit the network sees (core.network and training/model.py)
 KEYPOINT_FRAMES = ("camera", "torso")
@@ -94,8 +96,9 @@ def assemble(canonical_kp: np.ndarray, confidence: np.ndarray, bone_ori: np.ndar
     return x
 
 
-def torso_keypoints(keypoint_names: tuple[str, ...]) -> list[int]:
-    """Indices of TORSO_LANDMARKS among a marker set's landmark names."""
+def torso_keypoints(marker_set: str) -> list[int]:
+    """Indices of TORSO_LANDMARKS among the keypoints of marker set `marker_set` (core.markers)."""
+    keypoint_names = [landmark for _, landmark in MARKER_SETS[marker_set]]
     missing = [n for n in TORSO_LANDMARKS if n not in keypoint_names]
     if missing:
         raise ValueError(f"the marker set has no {', '.join(missing)} keypoint")

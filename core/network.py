@@ -17,7 +17,6 @@ import numpy as np
 from .errors import InputError
 from .features import KEYPOINT_FRAMES, InputLayout, centre_keypoints, torso_keypoints
 from .kinematics import forward_kinematics
-from .markers import MARKER_SETS
 from .rotations import rot6d_to_matrix
 from .skeleton import JOINT_INDEX, NUM_JOINTS
 
@@ -139,11 +138,11 @@ class HybridCapNetwork:
         if frame not in KEYPOINT_FRAMES:
             raise InputError(f"network keypoint_frame {frame!r} is not one of {', '.join(KEYPOINT_FRAMES)}",
                              path=str(path))
-        self._torso = torso_keypoints(tuple(n for _, n in MARKER_SETS[self.marker_set])) if frame == "torso" else None
+        self._torso = torso_keypoints(self.marker_set) if frame == "torso" else None
 
     def _mask(self, x):
         if self._torso is not None:
-            x = centre_keypoints(x, self._layout, self._torso).astype(self.dtype)
+            x = centre_keypoints(x, self._layout, self._torso)
         return x * self._column_scale
 
     def run(self, x: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):

@@ -38,10 +38,9 @@ def test_network_input_layout(template, rng):
 
 
 def test_centred_keypoints_ignore_where_the_performer_stands(rng):
-    from core.markers import BLAZEPOSE_33
     M, N = 33, 4
     layout = features.InputLayout(M, N)
-    torso = features.torso_keypoints(tuple(n for _, n in BLAZEPOSE_33))
+    torso = features.torso_keypoints("blazepose33")
     assert torso == [11, 12, 23, 24]
     kp = rng.uniform(-0.2, 0.2, size=(3, M, 2))
     conf = rng.uniform(0.5, 1.0, size=(3, M))

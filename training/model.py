@@ -25,7 +25,6 @@ from torch import nn
 
 # The input layout, joint split and output scales are the product's: one definition, in core.
 from core.features import InputLayout, centre_keypoints, torso_keypoints
-from core.markers import BLAZEPOSE_33
 from core.network import BODY_JOINTS, LIMB_JOINTS, POSITION_SCALE, ROOT_OFFSET, TRANSLATION_SCALE
 from core.skeleton import NUM_JOINTS, PARENTS
 
@@ -115,17 +114,18 @@ class HybridCapNet(nn.Module):
         self.body = ResidualRecurrentBlock(d + 3 * len(LIMB_JOINTS), cfg.hidden, 3 * len(BODY_JOINTS), **blk)
         self.ik = ResidualRecurrentBlock(d + 3 * (NUM_JOINTS - 1), cfg.hidden, 6 * NUM_JOINTS, **blk)
         self.root = ResidualRecurrentBlock(d + 3 * (NUM_JOINTS - 1), cfg.hidden, 3, **blk)
+        self._layout = InputLayout(cfg.num_markers, cfg.num_imus)
+        # The shipped layout (core.network: marker_set blazepose33) is the one NetConfig trains.
+        self._torso = torso_keypoints("blazepose33") if cfg.keypoint_frame == "torso" else None
 
     def mask_input(self, x: torch.Tensor) -> torch.Tensor:
         """Keypoints relative to the torso where the config says so, accelerations scaled to about
         unit size (as TransPose), and zeros for the inputs an ablation does without (the input
         layout stays fixed)."""
-        layout = InputLayout(self.cfg.num_markers, self.cfg.num_imus)
-        if self.cfg.keypoint_frame == "torso":      # an input transform: numpy, the product's own code
-            torso = torso_keypoints(tuple(n for _, n in BLAZEPOSE_33))
-            x = torch.as_tensor(centre_keypoints(x.detach().cpu().numpy(), layout, torso), dtype=x.dtype,
-                                device=x.device)
-        scale = layout.column_scale(self.cfg.use_keypoints, self.cfg.use_bone_lengths)
+        if self._torso is not None:               # an input transform: numpy, the product's own code
+            x = torch.as_tensor(centre_keypoints(x.detach().cpu().numpy(), self._layout, self._torso),
+                                dtype=x.dtype, device=x.device)
+        scale = self._layout.column_scale(self.cfg.use_keypoints, self.cfg.use_bone_lengths)
         return x * torch.as_tensor(scale, dtype=x.dtype, device=x.device)
 
     def forward(self, x: torch.Tensor, rest: torch.Tensor, state: dict | None = None):
