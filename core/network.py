@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .calibration import mean_rotation
 from .errors import InputError
 from .features import KEYPOINT_FRAMES, InputLayout, centre_keypoints, torso_keypoints
 from .kinematics import forward_kinematics
@@ -114,15 +115,79 @@ class _Block:
         return out, new
 
 
+def load_weight_arrays(path) -> dict:
+    """Every array of a weights file (training/export.py's layout), read once."""
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            return {k: d[k] for k in d.files}
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot load network weights ({exc})", path=str(path)) from None
+
+
+def member_arrays(arrays: dict) -> list[dict]:
+    """The networks a weights file holds: one, or an ensemble's members (key `members`, the
+    JSON list of their prefixes; each member's arrays under `<prefix>/`)."""
+    if "members" not in arrays:
+        return [arrays]
+    prefixes = json.loads(str(arrays["members"]))
+    return [{k[len(p) + 1:]: v for k, v in arrays.items() if k.startswith(p + "/")} for p in prefixes]
+
+
 class HybridCapNetwork:
+    """One trained network, or an ensemble of networks trained apart (training.export
+    --members): every member runs on the same input and their estimates are averaged (the
+    joints and the root as means, each rotation as the chordal mean; forward kinematics
+    from the mean rotations), which cancels part of what each training settled on its own."""
+
     def __init__(self, path=NETWORK_PATH, dtype=np.float32):
-        try:
-            with np.load(path, allow_pickle=False) as d:
-                arrays = {k: d[k] for k in d.files}
-        except (OSError, ValueError) as exc:
-            raise InputError(f"cannot load network weights ({exc})", path=str(path)) from None
-        self.config = json.loads(str(arrays["config"]))
+        arrays = load_weight_arrays(path)
         self.meta = json.loads(str(arrays.get("meta", "{}")))
+        self.dtype = dtype
+        self.members = [_SingleNetwork(a, path, dtype) for a in member_arrays(arrays)]
+        first = self.members[0]
+        for m in self.members[1:]:
+            if (m.num_markers, m.num_imus, m.marker_set) != (first.num_markers, first.num_imus, first.marker_set):
+                raise InputError("the ensemble's networks take different inputs (keypoints, IMUs or marker set)",
+                                 path=str(path))
+        self.config = first.config if len(self.members) == 1 else \
+            {**first.config, "members": [m.config for m in self.members]}
+        self.num_markers, self.num_imus, self.marker_set = first.num_markers, first.num_imus, first.marker_set
+        self.input_size = first.input_size
+
+    def run(self, x: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):
+        """x (T, D) network input (core.features), rest_joints (24, 3) the performer's skeleton.
+
+        Returns (NetworkOutput, state)."""
+        if len(self.members) == 1:
+            return self.members[0].run(x, rest_joints, state)
+        states = (state or {}).get("members", [None] * len(self.members))
+        runs = [m.run(x, rest_joints, s) for m, s in zip(self.members, states)]
+        outs = [o for o, _ in runs]
+        local = mean_rotation(np.stack([o.local for o in outs]))
+        rest = np.asarray(rest_joints, dtype=np.float64)
+        G, J = forward_kinematics(local, rest - rest[0])
+        out = NetworkOutput(np.mean([o.tracked_joints for o in outs], 0), local, G, J - J[:, :1],
+                            np.mean([o.root for o in outs], 0))
+        return out, {"members": [s for _, s in runs]}
+
+    def step(self, x_t: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):
+        """One frame (D,) in streaming mode: a one-frame NetworkOutput and the new state."""
+        return self.run(np.asarray(x_t)[None], rest_joints, state)
+
+    def run_streaming(self, x: np.ndarray, rest_joints: np.ndarray) -> NetworkOutput:
+        """Frame by frame, as a live capture would (same numbers as run, one call per frame)."""
+        state, parts = None, []
+        for t in range(len(x)):
+            out, state = self.step(x[t], rest_joints, state)
+            parts.append(out)
+        return NetworkOutput.concatenate(parts)
+
+
+class _SingleNetwork:
+    """One network's blocks and input stage."""
+
+    def __init__(self, arrays: dict, path, dtype=np.float32):
+        self.config = json.loads(str(arrays["config"]))
         self.dtype = dtype
         skip = self.config.get("skip", True)
         self.blocks = {n: _Block(arrays, n, skip, dtype) for n in ("limb", "body", "ik", "root")}
@@ -170,15 +235,3 @@ class HybridCapNetwork:
         out = NetworkOutput(joints.astype(np.float64), local, G, J,
                             root.astype(np.float64) * TRANSLATION_SCALE + np.array(ROOT_OFFSET))
         return out, {"limb": s_limb, "body": s_body, "ik": s_ik, "root": s_root}
-
-    def step(self, x_t: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):
-        """One frame (D,) in streaming mode: a one-frame NetworkOutput and the new state."""
-        return self.run(np.asarray(x_t)[None], rest_joints, state)
-
-    def run_streaming(self, x: np.ndarray, rest_joints: np.ndarray) -> NetworkOutput:
-        """Frame by frame, as a live capture would (same numbers as run, one call per frame)."""
-        state, parts = None, []
-        for t in range(len(x)):
-            out, state = self.step(x[t], rest_joints, state)
-            parts.append(out)
-        return NetworkOutput.concatenate(parts)

@@ -48,6 +48,47 @@ def test_numpy_matches_torch_batch_and_streaming(tmp_path, template, cfg):
     np.testing.assert_allclose(streamed.fk_joints, out.fk_joints, atol=1e-9)
 
 
+def _exported(path, seed, **cfg):
+    torch.manual_seed(seed)
+    model = HybridCapNet(NetConfig(hidden=16, dropout=0.0, **cfg)).double().eval()
+    np.savez(path, **export_arrays(model))
+    return path
+
+
+def test_an_ensemble_averages_its_members_and_streams_like_its_batch(tmp_path, template):
+    from core.calibration import mean_rotation
+    from core.errors import InputError
+    from core.kinematics import forward_kinematics
+    from training.export import main as export_main
+    a = _exported(tmp_path / "a.npz", 0)
+    b = _exported(tmp_path / "b.npz", 1, keypoint_frame="torso")
+    assert export_main(["--members", str(a), str(b), "-o", str(tmp_path / "ab.npz")]) == 0
+    assert export_main(["--members", str(a), str(a), "-o", str(tmp_path / "aa.npz")]) == 0
+    nets = {k: HybridCapNetwork(tmp_path / f"{k}.npz", dtype=np.float64) for k in ("a", "b", "ab", "aa")}
+    assert len(nets["ab"].members) == 2 and nets["ab"].config["members"][1]["keypoint_frame"] == "torso"
+    rest = template.rest_joints
+    x = np.random.default_rng(2).normal(size=(7, nets["a"].input_size))
+    (oa, _), (ob, _), (ab, _), (aa, _) = (nets[k].run(x, rest) for k in ("a", "b", "ab", "aa"))
+    # Twice the same network is that network.
+    for field in ("tracked_joints", "local", "fk_joints", "root"):
+        np.testing.assert_allclose(getattr(aa, field), getattr(oa, field), atol=1e-9, err_msg=field)
+    # Two: mean joints and root, chordal-mean rotations, and the skeleton posed by those rotations.
+    np.testing.assert_allclose(ab.root, (oa.root + ob.root) / 2, atol=1e-12)
+    np.testing.assert_allclose(ab.tracked_joints, (oa.tracked_joints + ob.tracked_joints) / 2, atol=1e-12)
+    np.testing.assert_allclose(ab.local, mean_rotation(np.stack([oa.local, ob.local])), atol=1e-12)
+    np.testing.assert_allclose(ab.fk_joints, forward_kinematics(ab.local, rest - rest[0])[1], atol=1e-12)
+    assert not np.allclose(ab.root, oa.root, atol=1e-3) and not np.allclose(ab.root, ob.root, atol=1e-3)
+    np.testing.assert_allclose(nets["ab"].run_streaming(x, rest).fk_joints, ab.fk_joints, atol=1e-9)
+    # Members that take different inputs, or an ensemble given as a member, are refused.
+    c = _exported(tmp_path / "c.npz", 0, num_imus=0)
+    assert export_main(["--members", str(a), str(c), "-o", str(tmp_path / "ac.npz")]) == 0
+    with pytest.raises(InputError, match="take different inputs"):
+        HybridCapNetwork(tmp_path / "ac.npz")
+    with pytest.raises(SystemExit, match="already an ensemble"):
+        export_main(["--members", str(tmp_path / "ab.npz"), str(a), "-o", str(tmp_path / "x.npz")])
+    assert not (tmp_path / "x.npz").exists()
+
+
 def _batch(template, rng, B=2, T=12, V=2):
     from core.camera import look_at
     local = random_local_rotations(rng, B * T, max_angle=0.6).reshape(B, T, 24, 3, 3)

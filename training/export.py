@@ -1,11 +1,14 @@
 """Export trained weights for the product: a small npz that core.network runs with numpy.
 
     python -m training.export runs/small/checkpoint.pt -o core/data/hybridcap_net.npz
+    python -m training.export --members a.npz b.npz -o ensemble.npz     # an ensemble of exported networks
 
 Keys: `config` (JSON of NetConfig), and per block ('limb', 'body', 'ik', 'root')
 its LSTM layers `<block>.<k>.w_ih|w_hh|b` (PyTorch gate order i, f, g, o; the
 two biases summed) and its head: `<block>.head.*` as an LSTM, or
-`<block>.head.weight|bias` for the TransPose-style linear head.
+`<block>.head.weight|bias` for the TransPose-style linear head. An ensemble: `members` (JSON
+list of prefixes "m0", "m1", ...), each member's keys under `<prefix>/`, its own `meta` kept
+there; the top-level `meta` describes the ensemble (core.network averages the members).
 """
 from __future__ import annotations
 
@@ -15,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from core.network import load_weight_arrays, member_arrays
 
 from .model import HybridCapNet, NetConfig
 
@@ -38,6 +43,26 @@ def export_arrays(model: HybridCapNet, meta: dict | None = None) -> dict:
     return arrays
 
 
+def ensemble_arrays(paths: list[Path], meta: dict | None = None) -> dict:
+    """One weights file's arrays holding the exported networks at `paths` (core.network.member_arrays
+    reads them back)."""
+    arrays = {"members": np.array(json.dumps([f"m{k}" for k in range(len(paths))])),
+              "meta": np.array(json.dumps(meta or {}))}
+    for k, path in enumerate(paths):
+        member = member_arrays(load_weight_arrays(path))
+        if len(member) != 1:
+            raise SystemExit(f"{path}: already an ensemble; give its member networks instead")
+        arrays.update({f"m{k}/{name}": v for name, v in member[0].items()})
+    return arrays
+
+
+def save_arrays(path: Path, arrays: dict) -> None:
+    """np.savez_compressed through a temporary file, so a failed export leaves the old file whole."""
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+
+
 def load_checkpoint(path) -> HybridCapNet:
     ckpt = torch.load(path, weights_only=False)
     model = HybridCapNet(NetConfig(**ckpt["net"]))
@@ -47,14 +72,21 @@ def load_checkpoint(path) -> HybridCapNet:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("checkpoint", type=Path, nargs="?")
     ap.add_argument("-o", "--output", type=Path, required=True)
     ap.add_argument("--meta", type=Path, help="JSON of facts for the model card (data, epochs, MPJPE)")
+    ap.add_argument("--members", type=Path, nargs="+", help="exported weights to pack as one ensemble")
     args = ap.parse_args(argv)
-    model = load_checkpoint(args.checkpoint)
+    if (args.checkpoint is None) == (args.members is None):
+        ap.error("give a checkpoint or --members, not both")
     meta = json.loads(args.meta.read_text()) if args.meta else {}
-    arrays = {k: (v.astype(np.float32) if v.dtype.kind == "f" else v) for k, v in export_arrays(model, meta).items()}
-    np.savez_compressed(args.output, **arrays)
+    if args.members:
+        arrays = ensemble_arrays(args.members, meta)
+    else:
+        model = load_checkpoint(args.checkpoint)
+        arrays = {k: (v.astype(np.float32) if v.dtype.kind == "f" else v)
+                  for k, v in export_arrays(model, meta).items()}
+    save_arrays(args.output, arrays)
     print(f"wrote {args.output} ({args.output.stat().st_size / 1e6:.1f} MB)")
     return 0
 
