@@ -1,6 +1,6 @@
 """Speed of the capture stages after detection: network and refiner, streaming and offline.
 
-    .venv/bin/python benchmarks/bench_pipeline.py [--frames 300] [--offline-frames 3600]
+    .venv/bin/python benchmarks/bench_pipeline.py [--frames 300] [--offline-frames 3600] [--weights NET.npz]
 
 Builds a synthetic sequence (a dancing template in front of a camera, with
 4 IMUs), runs the shipped network and the refiner through core.capture's
@@ -30,7 +30,7 @@ from core.imu_resample import FrameImu
 from core.imu_sites import SITE_NAMES, subset
 from core.keypoints import Keypoints
 from core.kinematics import forward_kinematics
-from core.network import HybridCapNetwork
+from core.network import NETWORK_PATH, HybridCapNetwork
 from core.refiner import RefinerConfig
 from core.rotations import axis_angle_to_matrix, matrix_to_quat
 from core.template import load_template
@@ -56,9 +56,10 @@ def main(argv=None) -> int:
     ap.add_argument("--offline-frames", type=int, default=3600)
     ap.add_argument("--solver", choices=("lm", "scipy"), default="lm")
     ap.add_argument("--workers", type=int, default=2, help="offline: processes (windows of the sequence)")
+    ap.add_argument("--weights", type=Path, default=NETWORK_PATH, help="the network (default: the shipped one)")
     args = ap.parse_args(argv)
     template = load_template()
-    net = HybridCapNetwork()
+    net = HybridCapNetwork(args.weights)
     obs_sites, all_sites = template.imu_sites(subset(4)), template.imu_sites(SITE_NAMES)
     config = RefinerConfig(fps=60.0, solver=args.solver, workers=args.workers)
 

@@ -32,7 +32,7 @@ from core.grounding import find_ground, foot_speed, sole_clearance, sole_heights
 from core.kinematics import forward_kinematics
 from core.metrics import contact_scores, floor_penetration, foot_skating, summary
 from core.motion import Motion, in_world, load_motion, standing_camera
-from core.network import HybridCapNetwork
+from core.network import NETWORK_PATH, HybridCapNetwork
 from core.refiner import RefinerConfig
 from core.root_solve import solve_root
 from core.skeleton import JOINT_INDEX
@@ -125,8 +125,9 @@ def main(argv=None) -> int:
     ap.add_argument("takes", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, help="write every figure here as JSON")
     ap.add_argument("--md", type=Path, help="write the tables here as Markdown")
+    ap.add_argument("--weights", type=Path, default=NETWORK_PATH, help="the network (default: the shipped one)")
     args = ap.parse_args(argv)
-    net = HybridCapNetwork()
+    net = HybridCapNetwork(args.weights)
     results = {}
     lines = []
 
@@ -156,7 +157,8 @@ def main(argv=None) -> int:
         atomic_write_text(args.out, json.dumps(results, indent=2))
     if args.md:
         head = ["# Grounding: the root, the torso's lean and the feet", "",
-                f"Written by `python -m training.eval_grounding {' '.join(str(t) for t in args.takes)} --md {args.md}`.",
+                f"Written by `python -m training.eval_grounding {' '.join(str(t) for t in args.takes)} --md {args.md}`"
+                + ("" if args.weights == NETWORK_PATH else f" with `--weights {args.weights}`") + ".",
                 "", __doc__.split(chr(10) + chr(10), 2)[2].strip(), "",
                 "Units: mm; accelerations m/s^2 (root_acc: the pelvis, camera frame; accel_err: root aligned, "
                 "one-frame differences); jitter 100 m/s^3; contact precision / recall %. Scored from the "
