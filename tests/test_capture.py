@@ -101,13 +101,11 @@ def test_openpose_layouts_capture_about_as_well_as_blazepose(tmp_path, template,
     assert scores[layout] < scores["blazepose33"] * 1.15, scores
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13: the network leans an upright torso towards the camera "
-                                       "(2026-12-17, with the detector marker model: neck 25 mm nearer than true "
-                                       "from the network, 21 mm refined; the refiner's own share, joint limits the "
-                                       "truth exceeded, fixed)")
 def test_an_upright_torso_is_captured_upright(tmp_path, template):
     """The demo take's dance with the torso held upright, exact keypoints and calibration: the
-    neck's mean signed error relative to the pelvis along the camera axis within 15 mm."""
+    neck's mean signed error relative to the pelvis along the camera axis within 15 mm.
+    Each network leans its own way here (2026-12-18: the camera-plane member -25 mm refined -21,
+    the torso-keypoint member +27 / +3); the shipped ensemble of the two measured 0 / -11."""
     from core.skeleton import JOINT_INDEX
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template)

@@ -77,7 +77,9 @@ def test_build_zip_leaves_out_development_files(tmp_path):
     for excluded in ("training/", "tests/", ".ci/", "tools/", "benchmarks/", ".venv/", "requirements/", "samples/", "takes/",
                      "__pycache__/", ".git/"):
         assert not any(n.startswith(excluded) or f"/{excluded}" in n for n in names), excluded
-    assert Path(zips[0]).stat().st_size < 5_000_000
+    # The code, the template and the network ensemble (5.9 MB of weights, two members) come to
+    # about 6.5 MB; a dataset, take or checkpoint swept in would pass the limit by far.
+    assert Path(zips[0]).stat().st_size < 8_000_000
 
 
 INSTALLED_CHECK = r"""
