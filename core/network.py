@@ -52,51 +52,57 @@ class NetworkOutput:
 
 @dataclass
 class _Lstm:
-    w_ih: np.ndarray      # (4H, in), PyTorch's gate order i, f, g, o
-    w_hh: np.ndarray      # (4H, H)
-    b: np.ndarray         # (4H,)
+    """One LSTM layer of M networks at once (an ensemble's members run in lock step)."""
+    w_ih: np.ndarray      # (M, 4H, in), PyTorch's gate order i, f, g, o
+    w_hh: np.ndarray      # (M, 4H, H)
+    b: np.ndarray         # (M, 4H)
 
     def __post_init__(self):
         # sigmoid(x) = (1 + tanh(x / 2)) / 2: with the i, f and o rows halved, one tanh over all
         # four gates gives every gate (a frame's step is a handful of numpy calls, not twenty).
         half = np.ones(4 * self.hidden, self.b.dtype)
         half[: 2 * self.hidden] = half[3 * self.hidden:] = 0.5
-        self._w_ih_t = (self.w_ih * half[:, None]).T
-        self._w_hh_t = (self.w_hh * half[:, None]).T
-        self._b = self.b * half
+        self._w_ih_t = np.ascontiguousarray(np.swapaxes(self.w_ih * half[:, None], -1, -2))
+        self._w_hh_t = np.ascontiguousarray(np.swapaxes(self.w_hh * half[:, None], -1, -2))
+        self._b = (self.b * half)[:, None, :]
 
     @property
     def hidden(self) -> int:
-        return self.w_hh.shape[1]
+        return self.w_hh.shape[-1]
 
     def run(self, x: np.ndarray, state=None):
-        """x (T, in) -> (T, H), final (h, c)."""
-        H = self.hidden
-        h, c = state if state is not None else (np.zeros(H, x.dtype), np.zeros(H, x.dtype))
+        """x (M, T, in) -> (M, T, H), final (h, c) each (M, 1, H)."""
+        M, T, H = len(x), x.shape[1], self.hidden
+        h, c = state if state is not None else (np.zeros((M, 1, H), x.dtype), np.zeros((M, 1, H), x.dtype))
         pre = x @ self._w_ih_t + self._b                     # input part for all frames at once
-        out = np.empty((len(x), H), x.dtype)
-        for t in range(len(x)):
-            z = np.tanh(pre[t] + h @ self._w_hh_t)
+        out = np.empty((M, T, H), x.dtype)
+        for t in range(T):
+            z = np.tanh(pre[:, t:t + 1] + h @ self._w_hh_t)
             s = 0.5 + 0.5 * z                                # sigmoid of the i, f, o gates
-            c = s[H:2 * H] * c + s[:H] * z[2 * H:3 * H]
-            h = s[3 * H:] * np.tanh(c)
-            out[t] = h
+            c = s[..., H:2 * H] * c + s[..., :H] * z[..., 2 * H:3 * H]
+            h = s[..., 3 * H:] * np.tanh(c)
+            out[:, t:t + 1] = h
         return out, (h, c)
 
 
 class _Block:
-    def __init__(self, arrays, name: str, skip: bool, dtype):
+    """One residual recurrent block of M networks (member_arrays of each, same shapes)."""
+
+    def __init__(self, members: list[dict], name: str, skip: bool, dtype):
+        def stacked(key):
+            return np.stack([a[key] for a in members]).astype(dtype)
+
         def lstm(prefix):
-            return _Lstm(*(arrays[f"{prefix}.{k}"].astype(dtype) for k in ("w_ih", "w_hh", "b")))
+            return _Lstm(*(stacked(f"{prefix}.{k}") for k in ("w_ih", "w_hh", "b")))
         k, self.body = 0, []
-        while f"{name}.{k}.w_ih" in arrays:
+        while f"{name}.{k}.w_ih" in members[0]:
             self.body.append(lstm(f"{name}.{k}"))
             k += 1
         self.skip = skip
-        self.linear = f"{name}.head.weight" in arrays
+        self.linear = f"{name}.head.weight" in members[0]
         if self.linear:
-            self.head_w = arrays[f"{name}.head.weight"].astype(dtype)
-            self.head_b = arrays[f"{name}.head.bias"].astype(dtype)
+            self.head_w_t = np.swapaxes(stacked(f"{name}.head.weight"), -1, -2)
+            self.head_b = stacked(f"{name}.head.bias")[:, None, :]
         else:
             self.head = lstm(f"{name}.head")
 
@@ -109,7 +115,7 @@ class _Block:
         if self.skip:
             h = np.concatenate([h, x], -1)
         if self.linear:
-            return h @ self.head_w.T + self.head_b, new
+            return h @ self.head_w_t + self.head_b, new
         out, s = self.head.run(h, None if state is None else state[len(self.body)])
         new.append(s)
         return out, new
@@ -133,42 +139,93 @@ def member_arrays(arrays: dict) -> list[dict]:
     return [{k[len(p) + 1:]: v for k, v in arrays.items() if k.startswith(p + "/")} for p in prefixes]
 
 
+# What an ensemble's members must share to run in lock step (their input stages may differ).
+SHARED_ARCHITECTURE = ("num_markers", "num_imus", "marker_set", "hidden", "layers", "skip", "fc_head")
+
+
+class _InputStage:
+    """One network's own view of the input: its keypoint frame and the columns it uses."""
+
+    def __init__(self, config: dict, layout: InputLayout, path, dtype):
+        self.column_scale = layout.column_scale(config.get("use_keypoints", True),
+                                                config.get("use_bone_lengths", True)).astype(dtype)
+        frame = config.get("keypoint_frame", "camera")
+        if frame not in KEYPOINT_FRAMES:
+            raise InputError(f"network keypoint_frame {frame!r} is not one of {', '.join(KEYPOINT_FRAMES)}",
+                             path=str(path))
+        self.torso = torso_keypoints(config.get("marker_set", "blazepose33")) if frame == "torso" else None
+        self.layout = layout
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.torso is not None:
+            x = centre_keypoints(x, self.layout, self.torso)
+        return x * self.column_scale
+
+
 class HybridCapNetwork:
     """One trained network, or an ensemble of networks trained apart (training.export
     --members): every member runs on the same input and their estimates are averaged (the
     joints and the root as means, each rotation as the chordal mean; forward kinematics
-    from the mean rotations), which cancels part of what each training settled on its own."""
+    from the mean rotations), which cancels part of what each training settled on its own.
+    The members share one architecture and run in lock step, a member axis on every array,
+    so an ensemble costs fewer numpy calls than its members one after another."""
 
     def __init__(self, path=NETWORK_PATH, dtype=np.float32):
         arrays = load_weight_arrays(path)
         self.meta = json.loads(str(arrays.get("meta", "{}")))
         self.dtype = dtype
-        self.members = [_SingleNetwork(a, path, dtype) for a in member_arrays(arrays)]
-        first = self.members[0]
-        for m in self.members[1:]:
-            if (m.num_markers, m.num_imus, m.marker_set) != (first.num_markers, first.num_imus, first.marker_set):
-                raise InputError("the ensemble's networks take different inputs (keypoints, IMUs or marker set)",
-                                 path=str(path))
-        self.config = first.config if len(self.members) == 1 else \
-            {**first.config, "members": [m.config for m in self.members]}
-        self.num_markers, self.num_imus, self.marker_set = first.num_markers, first.num_imus, first.marker_set
-        self.input_size = first.input_size
+        members = member_arrays(arrays)
+        configs = [json.loads(str(a["config"])) for a in members]
+        for c in configs:
+            c.setdefault("marker_set", "blazepose33")   # every network shipped so far: BlazePose-33
+        differ = [k for k in SHARED_ARCHITECTURE if len({json.dumps(c.get(k)) for c in configs}) > 1]
+        if differ:
+            raise InputError(f"the ensemble's networks differ in {', '.join(differ)}: they must share an "
+                             "architecture and input layout", path=str(path))
+        first = configs[0]
+        self.config = first if len(configs) == 1 else {**first, "members": configs}
+        self.num_markers, self.num_imus, self.marker_set = first["num_markers"], first["num_imus"], first["marker_set"]
+        layout = InputLayout(self.num_markers, self.num_imus)
+        self.input_size = layout.size
+        self.inputs = [_InputStage(c, layout, path, dtype) for c in configs]
+        skip = first.get("skip", True)
+        self.blocks = {n: _Block(members, n, skip, dtype) for n in ("limb", "body", "ik", "root")}
+
+    @property
+    def size(self) -> int:
+        """How many networks run (1, or an ensemble's members)."""
+        return len(self.inputs)
 
     def run(self, x: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):
         """x (T, D) network input (core.features), rest_joints (24, 3) the performer's skeleton.
 
         Returns (NetworkOutput, state)."""
-        if len(self.members) == 1:
-            return self.members[0].run(x, rest_joints, state)
-        states = (state or {}).get("members", [None] * len(self.members))
-        runs = [m.run(x, rest_joints, s) for m, s in zip(self.members, states)]
-        outs = [o for o, _ in runs]
-        local = mean_rotation(np.stack([o.local for o in outs]))
+        x = np.asarray(x, dtype=self.dtype)
+        if x.ndim != 2 or x.shape[1] != self.input_size:
+            raise ValueError(f"network input must be (T, {self.input_size}), not {x.shape}")
+        x = np.stack([stage(x) for stage in self.inputs])          # (M, T, D)
+        st = state or {}
+        M, T = x.shape[:2]
+        limb, s_limb = self.blocks["limb"].run(x, st.get("limb"))
+        body, s_body = self.blocks["body"].run(np.concatenate([x, limb * POSITION_SCALE], -1), st.get("body"))
+        joints = np.zeros((M, T, NUM_JOINTS, 3), self.dtype)
+        joints[:, :, list(LIMB_JOINTS)] = (limb * POSITION_SCALE).reshape(M, T, -1, 3)
+        joints[:, :, list(BODY_JOINTS)] = (body * POSITION_SCALE).reshape(M, T, -1, 3)
+        rot6d, s_ik = self.blocks["ik"].run(np.concatenate([x, joints[:, :, 1:].reshape(M, T, -1)], -1), st.get("ik"))
+        local = rot6d_to_matrix(rot6d.reshape(M, T, NUM_JOINTS, 6).astype(np.float64))
         rest = np.asarray(rest_joints, dtype=np.float64)
         G, J = forward_kinematics(local, rest - rest[0])
-        out = NetworkOutput(np.mean([o.tracked_joints for o in outs], 0), local, G, J - J[:, :1],
-                            np.mean([o.root for o in outs], 0))
-        return out, {"members": [s for _, s in runs]}
+        J = J - J[..., :1, :]
+        root, s_root = self.blocks["root"].run(
+            np.concatenate([x, J[:, :, 1:].reshape(M, T, -1).astype(self.dtype)], -1), st.get("root"))
+        root = root.astype(np.float64) * TRANSLATION_SCALE + np.array(ROOT_OFFSET)
+        if M == 1:
+            out = NetworkOutput(joints[0].astype(np.float64), local[0], G[0], J[0], root[0])
+        else:
+            local = mean_rotation(local)
+            G, J = forward_kinematics(local, rest - rest[0])
+            out = NetworkOutput(joints.astype(np.float64).mean(0), local, G, J - J[:, :1], root.mean(0))
+        return out, {"limb": s_limb, "body": s_body, "ik": s_ik, "root": s_root}
 
     def step(self, x_t: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):
         """One frame (D,) in streaming mode: a one-frame NetworkOutput and the new state."""
@@ -181,57 +238,3 @@ class HybridCapNetwork:
             out, state = self.step(x[t], rest_joints, state)
             parts.append(out)
         return NetworkOutput.concatenate(parts)
-
-
-class _SingleNetwork:
-    """One network's blocks and input stage."""
-
-    def __init__(self, arrays: dict, path, dtype=np.float32):
-        self.config = json.loads(str(arrays["config"]))
-        self.dtype = dtype
-        skip = self.config.get("skip", True)
-        self.blocks = {n: _Block(arrays, n, skip, dtype) for n in ("limb", "body", "ik", "root")}
-        self.num_markers, self.num_imus = self.config["num_markers"], self.config["num_imus"]
-        # The keypoint layout the network takes (every shipped network: BlazePose-33).
-        self.marker_set = self.config.get("marker_set", "blazepose33")
-        layout = InputLayout(self.num_markers, self.num_imus)
-        self.input_size = layout.size
-        self._column_scale = layout.column_scale(self.config.get("use_keypoints", True),
-                                                 self.config.get("use_bone_lengths", True)).astype(dtype)
-        self._layout = layout
-        frame = self.config.get("keypoint_frame", "camera")
-        if frame not in KEYPOINT_FRAMES:
-            raise InputError(f"network keypoint_frame {frame!r} is not one of {', '.join(KEYPOINT_FRAMES)}",
-                             path=str(path))
-        self._torso = torso_keypoints(self.marker_set) if frame == "torso" else None
-
-    def _mask(self, x):
-        if self._torso is not None:
-            x = centre_keypoints(x, self._layout, self._torso)
-        return x * self._column_scale
-
-    def run(self, x: np.ndarray, rest_joints: np.ndarray, state: dict | None = None):
-        """x (T, D) network input (core.features), rest_joints (24, 3) the performer's skeleton.
-
-        Returns (NetworkOutput, state)."""
-        x = np.asarray(x, dtype=self.dtype)
-        if x.ndim != 2 or x.shape[1] != self.input_size:
-            raise ValueError(f"network input must be (T, {self.input_size}), not {x.shape}")
-        x = self._mask(x)
-        st = state or {}
-        T = len(x)
-        limb, s_limb = self.blocks["limb"].run(x, st.get("limb"))
-        body, s_body = self.blocks["body"].run(np.concatenate([x, limb * POSITION_SCALE], -1), st.get("body"))
-        joints = np.zeros((T, NUM_JOINTS, 3), self.dtype)
-        joints[:, list(LIMB_JOINTS)] = (limb * POSITION_SCALE).reshape(T, -1, 3)
-        joints[:, list(BODY_JOINTS)] = (body * POSITION_SCALE).reshape(T, -1, 3)
-        rot6d, s_ik = self.blocks["ik"].run(np.concatenate([x, joints[:, 1:].reshape(T, -1)], -1), st.get("ik"))
-        local = rot6d_to_matrix(rot6d.reshape(T, NUM_JOINTS, 6).astype(np.float64))
-        rest = np.asarray(rest_joints, dtype=np.float64)
-        G, J = forward_kinematics(local, rest - rest[0])
-        J = J - J[:, :1]
-        root, s_root = self.blocks["root"].run(np.concatenate([x, J[:, 1:].reshape(T, -1).astype(self.dtype)], -1),
-                                               st.get("root"))
-        out = NetworkOutput(joints.astype(np.float64), local, G, J,
-                            root.astype(np.float64) * TRANSLATION_SCALE + np.array(ROOT_OFFSET))
-        return out, {"limb": s_limb, "body": s_body, "ik": s_ik, "root": s_root}

@@ -65,7 +65,7 @@ def test_an_ensemble_averages_its_members_and_streams_like_its_batch(tmp_path, t
     assert export_main(["--members", str(a), str(b), "-o", str(tmp_path / "ab.npz")]) == 0
     assert export_main(["--members", str(a), str(a), "-o", str(tmp_path / "aa.npz")]) == 0
     nets = {k: HybridCapNetwork(tmp_path / f"{k}.npz", dtype=np.float64) for k in ("a", "b", "ab", "aa")}
-    assert len(nets["ab"].members) == 2 and nets["ab"].config["members"][1]["keypoint_frame"] == "torso"
+    assert nets["ab"].size == 2 and nets["a"].size == 1 and nets["ab"].config["members"][1]["keypoint_frame"] == "torso"
     rest = template.rest_joints
     x = np.random.default_rng(2).normal(size=(7, nets["a"].input_size))
     (oa, _), (ob, _), (ab, _), (aa, _) = (nets[k].run(x, rest) for k in ("a", "b", "ab", "aa"))
@@ -82,7 +82,7 @@ def test_an_ensemble_averages_its_members_and_streams_like_its_batch(tmp_path, t
     # Members that take different inputs, or an ensemble given as a member, are refused.
     c = _exported(tmp_path / "c.npz", 0, num_imus=0)
     assert export_main(["--members", str(a), str(c), "-o", str(tmp_path / "ac.npz")]) == 0
-    with pytest.raises(InputError, match="take different inputs"):
+    with pytest.raises(InputError, match="differ in num_imus"):
         HybridCapNetwork(tmp_path / "ac.npz")
     with pytest.raises(SystemExit, match="already an ensemble"):
         export_main(["--members", str(tmp_path / "ab.npz"), str(a), "-o", str(tmp_path / "x.npz")])
