@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from core.atomic import atomic_write
 from core.network import load_weight_arrays, member_arrays
 
 from .model import HybridCapNet, NetConfig
@@ -56,13 +57,6 @@ def ensemble_arrays(paths: list[Path], meta: dict | None = None) -> dict:
     return arrays
 
 
-def save_arrays(path: Path, arrays: dict) -> None:
-    """np.savez_compressed through a temporary file, so a failed export leaves the old file whole."""
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
-
-
 def load_checkpoint(path) -> HybridCapNet:
     ckpt = torch.load(path, weights_only=False)
     model = HybridCapNet(NetConfig(**ckpt["net"]))
@@ -86,7 +80,8 @@ def main(argv=None) -> int:
         model = load_checkpoint(args.checkpoint)
         arrays = {k: (v.astype(np.float32) if v.dtype.kind == "f" else v)
                   for k, v in export_arrays(model, meta).items()}
-    save_arrays(args.output, arrays)
+    # Through a temporary file (np.savez keeps a name ending .npz), so a failed export leaves the old one whole.
+    atomic_write(args.output, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
     print(f"wrote {args.output} ({args.output.stat().st_size / 1e6:.1f} MB)")
     return 0
 
