@@ -24,6 +24,13 @@ and t-2n fixed (a backward difference for the acceleration at t-n). Offline:
 sweeps over the sequence, each frame solved with the others held (the three
 accelerations it enters), so every problem stays one frame big and the cost
 linear in the sequence length.
+
+Frames whose problems share nothing are solved side by side, one numpy call for
+the batch (Pose, the terms and bounded_lm all carry a leading frame axis): the n
+consecutive frames of streaming, and in an offline sweep up to SWEEP_BATCH of the
+frames t with the same (t // n) mod 3. Each frame's solution is the one it would get
+alone (tests/test_refiner.py); batching only cuts the per-call overhead, which was
+most of a one-frame solve's cost.
 """
 from __future__ import annotations
 
@@ -106,78 +113,136 @@ ORDER_AXES = np.array([[_AXIS[c] for c in (ROOT_ORDER if j == 0 else EULER_ORDER
 
 
 class Pose:
-    """Forward kinematics of one parameter vector, with what the Jacobian needs (computed
-    when first asked for: the residuals of a refused step never need it).
+    """Forward kinematics of a batch of parameter vectors (B, NP), one pose per frame, with
+    what the Jacobian needs (computed when first asked for: the residuals of a refused step
+    never need it).
 
-    Batched over joints: building a Pose is the refiner's inner loop, run once per
-    residual evaluation."""
+    Batched over frames and joints: building a Pose is the refiner's inner loop, run once per
+    residual evaluation, and every frame of a batch shares its numpy calls."""
 
     def __init__(self, params: np.ndarray, rest: np.ndarray, root_init: np.ndarray):
-        angles = np.empty((NUM_JOINTS, 3))
-        angles[1:] = params[JOINT_ANGLES].reshape(NUM_JOINTS - 1, 3)
-        angles[0] = params[ROOT_ANGLES]
-        self.trans = params[ROOT_TRANSLATION]
+        B = len(params)
+        angles = np.empty((B, NUM_JOINTS, 3))
+        angles[:, 1:] = params[:, JOINT_ANGLES].reshape(B, NUM_JOINTS - 1, 3)
+        angles[:, 0] = params[:, ROOT_ANGLES]
+        self.trans = params[:, ROOT_TRANSLATION]
         # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
-        R = axis_rotations(ORDER_AXES, angles[np.arange(NUM_JOINTS)[:, None], ORDER_AXES])   # (24, 3, 3, 3)
-        self._R3, self._R32 = R[:, 2], R[:, 2] @ R[:, 1]
-        local = self._R32 @ R[:, 0]
-        local[0] = root_init @ local[0]
-        self.local, self.root_init = local, root_init
+        R = axis_rotations(_ORDER_AXES_B(B), np.take_along_axis(angles, ORDER_AXES[None], axis=2))  # (B, 24, 3, 3, 3)
+        self._R3, self._R32 = R[:, :, 2], R[:, :, 2] @ R[:, :, 1]
+        local = self._R32 @ R[:, :, 0]
+        local[:, 0] = root_init @ local[:, 0]
+        self.local, self.root_init, self.rest = local, root_init, rest
         self.G, self.J = forward_kinematics(local, rest, self.trans - rest[0])      # the root at trans
+
+    def take(self, rows: np.ndarray) -> "Pose":
+        """The same poses for a subset of the batch (no kinematics recomputed)."""
+        pose = object.__new__(Pose)
+        for name in ("trans", "_R3", "_R32", "local", "root_init", "G", "J"):
+            setattr(pose, name, getattr(self, name)[rows])
+        pose.rest = self.rest
+        return pose
 
     @cached_property
     def axes(self) -> np.ndarray:
-        """World axis of every angle, (72, 3) in parameter order: angle 3 turns about base e3,
+        """World axis of every angle, (B, 72, 3) in parameter order: angle 3 turns about base e3,
         angle 2 about base R3 e2, angle 1 about base R3 R2 e1 (base: the parent's global frame;
         the root's is root_init)."""
+        base = self.G[:, np.maximum(PARENTS, 0)]
+        base[:, 0] = self.root_init
+        e1, e2, e3 = (_UNIT[ORDER_AXES[:, k]][..., None] for k in range(3))     # (24, 3, 1)
+        axes = np.empty(base.shape)                                              # (B, 24, axis, 3)
         n = np.arange(NUM_JOINTS)
-        i1, i2, i3 = ORDER_AXES.T
-        base = self.G[np.maximum(PARENTS, 0)]
-        base[0] = self.root_init
-        axes = np.empty((NUM_JOINTS, 3, 3))
-        axes[n, i3] = base[n, :, i3]
-        axes[n, i2] = (base @ self._R3)[n, :, i2]
-        axes[n, i1] = (base @ self._R32)[n, :, i1]
-        return np.concatenate([axes[1:].reshape(-1, 3), axes[0]])
+        axes[:, n, ORDER_AXES[:, 2]] = (base @ e3)[..., 0]
+        axes[:, n, ORDER_AXES[:, 1]] = (base @ (self._R3 @ e2))[..., 0]
+        axes[:, n, ORDER_AXES[:, 0]] = (base @ (self._R32 @ e1))[..., 0]
+        return np.concatenate([axes[:, 1:].reshape(len(base), -1, 3), axes[:, 0]], axis=1)
 
     @cached_property
     def pivots(self) -> np.ndarray:
-        """The point each angle turns about (its joint), (72, 3)."""
-        return np.concatenate([np.repeat(self.J[1:], 3, 0), np.repeat(self.J[:1], 3, 0)])
+        """The point each angle turns about (its joint), (B, 72, 3)."""
+        return np.concatenate([np.repeat(self.J[:, 1:], 3, 1), np.repeat(self.J[:, :1], 3, 1)], axis=1)
 
     @cached_property
     def skew(self) -> np.ndarray:
-        """[axis]x of every angle, (72, 3, 3): only the Jacobians need it."""
-        x, y, z = self.axes.T
-        skew = np.zeros((len(self.axes), 3, 3))
-        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -z, y, -x
-        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = z, -y, x
+        """[axis]x of every angle, (B, 72, 3, 3): only the Jacobians need it."""
+        x, y, z = np.moveaxis(self.axes, -1, 0)
+        skew = np.zeros(self.axes.shape + (3,))
+        skew[..., 0, 1], skew[..., 0, 2], skew[..., 1, 2] = -z, y, -x
+        skew[..., 1, 0], skew[..., 2, 0], skew[..., 2, 1] = z, -y, x
         return skew
 
     def attached(self, joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-        return self.J[joints] + np.einsum("nab,nb->na", self.G[joints], offsets)
+        """Points on bones `joints` (P,) at rest-frame `offsets` (P, 3) -> (B, P, 3)."""
+        return self.J[:, joints] + (self.G[:, joints] @ offsets[..., None])[..., 0]
 
     def point_jacobian(self, points: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """d point / d params, (P, 3, NP): an angle turns the points below it about its axis,
+        """d point / d params, (B, P, 3, NP): an angle turns the points below it about its axis,
         axis x (point - pivot); translation moves all."""
+        B, P = points.shape[:2]
         mask = ANGLE_ANCESTORS[joints]                                           # (P, 72)
-        by_component = self.skew.transpose(1, 0, 2)                              # (3, 72, 3)
-        pivot_term = np.einsum("kab,kb->ak", self.skew, self.pivots)             # axis x pivot, (3, 72)
-        d = (points @ by_component.reshape(-1, 3).T).reshape(len(points), 3, -1) - pivot_term
-        jac = np.zeros((len(points), 3, NP))
-        jac[:, :, :ROOT_TRANSLATION.start] = d * mask[:, None, :]
-        jac[:, :, ROOT_TRANSLATION] = np.eye(3)
+        by_component = self.skew.transpose(0, 2, 1, 3).reshape(B, -1, 3)        # (B, 3 x 72, 3)
+        pivot_term = (self.skew @ self.pivots[..., None])[..., 0]                # axis x pivot, (B, 72, 3)
+        d = (points @ by_component.transpose(0, 2, 1)).reshape(B, P, 3, -1) - pivot_term.transpose(0, 2, 1)[:, None]
+        jac = np.zeros((B, P, 3, NP))
+        jac[..., :ROOT_TRANSLATION.start] = d * mask[:, None, :]
+        jac[..., ROOT_TRANSLATION] = np.eye(3)
         return jac
 
     def rotation_jacobian(self, bones: np.ndarray) -> np.ndarray:
-        """d G_bone / d params, (N, 3, 3, NP): [axis]x G_bone for the angles above the bone."""
-        d = (self.skew @ self.G[bones][:, None]) * ANGLE_ANCESTORS[bones][..., None, None]   # (N, 72, 3, 3)
-        jac = np.zeros((len(bones), 3, 3, NP))
-        jac[..., :ROOT_TRANSLATION.start] = np.moveaxis(d, 1, -1)      # translation turns no bone
+        """d G_bone / d params, (B, N, 3, 3, NP): [axis]x G_bone for the angles above the bone."""
+        d = (self.skew[:, None] @ self.G[:, bones][:, :, None]) * ANGLE_ANCESTORS[bones][..., None, None]  # (B, N, 72, 3, 3)
+        jac = np.zeros(d.shape[:2] + (3, 3, NP))
+        jac[..., :ROOT_TRANSLATION.start] = np.moveaxis(d, 2, -1)      # translation turns no bone
         return jac
 
 
+_UNIT = np.eye(3)
+
+
+def _ORDER_AXES_B(B: int) -> np.ndarray:
+    return np.broadcast_to(ORDER_AXES, (B,) + ORDER_AXES.shape)
+
+
+@dataclass
+class Observations:
+    """FrameObservations of a whole sequence stacked frame by frame (the refiner's working form:
+    a batch of frames takes its rows). Frames without a floor have has_floor False."""
+    joints: np.ndarray            # (F, 24, 3)
+    keypoints: np.ndarray         # (F, M, 2)
+    confidence: np.ndarray        # (F, M)
+    imu_ori: np.ndarray           # (F, N, 3, 3)
+    imu_observed: np.ndarray      # (F, N)
+    site_acc: np.ndarray          # (F, S, 3)
+    site_trust: np.ndarray        # (F, S)
+    foot_targets: np.ndarray      # (F, 4, 3), NaN where a foot point is not planted
+    up: np.ndarray                # (F, 3), zeros where there is no floor
+    floor: np.ndarray             # (F,)
+    has_floor: np.ndarray         # (F,) bool
+    contact_rows: bool            # whether E_contact has rows: some frame of the whole sequence has a floor
+
+    @classmethod
+    def stack(cls, frames: list[FrameObservations]) -> "Observations":
+        F = len(frames)
+        targets = np.full((F, 4, 3), np.nan)
+        up, floor, has_floor = np.zeros((F, 3)), np.zeros(F), np.zeros(F, bool)
+        for t, o in enumerate(frames):
+            if o.up is not None:
+                up[t], floor[t], has_floor[t] = o.up, o.floor, True
+                if o.foot_targets is not None:
+                    targets[t] = np.reshape(o.foot_targets, (4, 3))
+
+        def field(name, dtype=np.float64):
+            return np.stack([np.asarray(getattr(o, name), dtype=dtype) for o in frames])
+        return cls(field("joints"), field("keypoints"), field("confidence"), field("imu_ori"),
+                   field("imu_observed", bool), field("site_acc"), field("site_trust"), targets, up, floor, has_floor,
+                   bool(has_floor.any()))
+
+    def take(self, rows: np.ndarray) -> "Observations":
+        return Observations(**{k: v[rows] if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()})
+
+
 # --- the energy terms: each one object with its residual, Jacobian, weight and scale ---------
+# Every term works on a batch of frames: residuals (B, rows), Jacobians (B, rows, NP).
 
 class JointsTerm:
     """E_3D: the joints against the network's (weight w_3d, scale sigma_3d metres)."""
@@ -185,9 +250,10 @@ class JointsTerm:
     def __init__(self, cfg: RefinerConfig, points: slice):
         self.scale, self.points = np.sqrt(cfg.w_3d) / cfg.sigma_3d, points
 
-    def __call__(self, pose, pts, dpts, obs: FrameObservations, jac: bool):
-        res = ((pts[self.points] - obs.joints) * self.scale).ravel()
-        return res, (dpts[self.points].reshape(-1, NP) * self.scale if jac else None)
+    def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
+        B = len(pts)
+        res = ((pts[:, self.points] - obs.joints) * self.scale).reshape(B, -1)
+        return res, (dpts[:, self.points].reshape(B, -1, NP) * self.scale if jac else None)
 
 
 class KeypointsTerm:
@@ -197,17 +263,18 @@ class KeypointsTerm:
     def __init__(self, cfg: RefinerConfig, points: slice):
         self.w, self.sigma, self.points = cfg.w_2d, cfg.sigma_2d, points
 
-    def __call__(self, pose, pts, dpts, obs: FrameObservations, jac: bool):
-        P = pts[self.points]
-        z = np.maximum(P[:, 2], 0.05)
-        uv = P[:, :2] / z[:, None]
-        w2 = np.sqrt(self.w * np.clip(obs.confidence, 0, 1))[:, None] / self.sigma
-        res = ((uv - obs.keypoints) * w2).ravel()
+    def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
+        B = len(pts)
+        P = pts[:, self.points]
+        z = np.maximum(P[..., 2], 0.05)
+        uv = P[..., :2] / z[..., None]
+        w2 = np.sqrt(self.w * np.clip(obs.confidence, 0, 1))[..., None] / self.sigma
+        res = ((uv - obs.keypoints) * w2).reshape(B, -1)
         if not jac:
             return res, None
-        dP = dpts[self.points]
-        duv = (dP[:, :2] * z[:, None, None] - P[:, :2, None] * dP[:, 2:3]) / (z ** 2)[:, None, None]
-        return res, (duv * w2[..., None]).reshape(-1, NP)
+        dP = dpts[:, self.points]
+        duv = (dP[..., :2, :] * z[..., None, None] - P[..., :2, None] * dP[..., 2:3, :]) / (z ** 2)[..., None, None]
+        return res, (duv * w2[..., None]).reshape(B, -1, NP)
 
 
 class OrientationTerm:
@@ -217,107 +284,145 @@ class OrientationTerm:
     def __init__(self, cfg: RefinerConfig, bones: np.ndarray):
         self.scale, self.bones = np.sqrt(cfg.w_ori) / cfg.sigma_ori, bones
 
-    def __call__(self, pose, pts, dpts, obs: FrameObservations, jac: bool):
-        so = self.scale * obs.imu_observed[:, None, None]
-        res = ((pose.G[self.bones] - obs.imu_ori) * so).ravel()
-        return res, ((pose.rotation_jacobian(self.bones) * so[..., None]).reshape(-1, NP) if jac else None)
+    def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
+        B = len(pts)
+        so = self.scale * obs.imu_observed[..., None, None]
+        res = ((pose.G[:, self.bones] - obs.imu_ori) * so).reshape(B, -1)
+        return res, ((pose.rotation_jacobian(self.bones) * so[..., None]).reshape(B, -1, NP) if jac else None)
 
 
 class AccelerationTerm:
     """E_acc: each IMU site's second difference over +-n frames, [S(c+n) - 2 S(c) + S(c-n)] (fps/n)^2,
-    against its acceleration (weight w_acc times the site's trust, scale sigma_acc). A frame
-    enters the windows of core.refiner.Refiner._acc_terms with the other frames held fixed."""
+    against its acceleration (weight w_acc times the site's trust, scale sigma_acc). Each frame of a
+    batch enters W windows (Refiner._acc_windows) with the other frames held fixed: coef (B, W) its
+    coefficient, other (B, W, S, 3) the rest of the window, target and trust the centre's
+    acceleration and trust (a window that does not exist has trust 0)."""
 
-    def __init__(self, cfg: RefinerConfig, span: int, windows: list):
+    def __init__(self, cfg: RefinerConfig, span: int, coef, other, target, trust):
         self.K = (cfg.fps / span) ** 2
-        self.windows = windows                 # (coefficient on this frame, the rest, the centre's observations)
-        self.scales = [np.sqrt(cfg.w_acc * o.site_trust)[:, None] / cfg.sigma_acc for _, _, o in windows]
+        self.coef, self.other, self.target = coef[..., None, None], other, target
+        self.scale = np.sqrt(cfg.w_acc * trust)[..., None] / cfg.sigma_acc       # (B, W, S, 1)
+
+    def take(self, rows):
+        term = object.__new__(AccelerationTerm)
+        term.K, term.coef, term.other, term.target, term.scale = \
+            self.K, self.coef[rows], self.other[rows], self.target[rows], self.scale[rows]
+        return term
 
     def residuals(self, S):
-        return [(((coef * S + other) * self.K - o.site_acc) * sc).ravel()
-                for (coef, other, o), sc in zip(self.windows, self.scales)]
+        """S (B, S, 3) -> (B, W x S x 3)."""
+        res = ((self.coef * S[:, None] + self.other) * self.K - self.target) * self.scale
+        return res.reshape(len(S), -1)
 
     def jacobians(self, dS):
-        return [(dS * coef * self.K * sc[..., None]).reshape(-1, NP) for (coef, _, _), sc in zip(self.windows, self.scales)]
+        """dS (B, S, 3, NP) -> (B, W x S x 3, NP)."""
+        d = dS[:, None] * (self.coef * self.K * self.scale)[..., None]
+        return d.reshape(len(dS), -1, NP)
+
+    def compact(self, dS, res):
+        """Rows with this term's normal equations, one per site coordinate instead of one per
+        window and site coordinate: the W windows' rows a_w dS (a_w = coef K scale) give
+        J^T J = dS^T (sum a_w^2) dS and J^T r = dS^T sum a_w r_w, so the rows sqrt(sum a_w^2) dS
+        with residuals sum a_w r_w / sqrt(sum a_w^2) give the same (B, S x 3, NP), (B, S x 3);
+        a third of the rows offline."""
+        B = len(dS)
+        a = self.coef * self.K * self.scale                                      # (B, W, S, 1)
+        u = np.sqrt((a ** 2).sum(1))                                             # (B, S, 1)
+        v = (a * res.reshape(self.other.shape)).sum(1)                           # (B, S, 3)
+        r_eq = np.divide(v, u, out=np.zeros_like(v), where=u > 0)
+        return (dS * u[..., None]).reshape(B, -1, NP), r_eq.reshape(B, -1)
 
 
 class ContactTerm:
     """E_contact: planted feet's ankle and ball at their targets, and every sole above the
     floor (a one-sided residual) (weight w_contact, scale sigma_contact metres). Frames
-    without a floor (obs.up None) add nothing."""
+    without a floor have zero residuals; a sequence without one (streaming), no rows."""
 
     def __init__(self, cfg: RefinerConfig, feet: np.ndarray, clearance: np.ndarray):
         self.scale = np.sqrt(cfg.w_contact) / cfg.sigma_contact
         self.feet, self.clearance = feet.ravel(), clearance.ravel()        # joints (2, 2) -> 4
 
-    def __call__(self, pose, pts, dpts, obs: FrameObservations, jac: bool):
-        if obs.up is None:
-            return np.zeros(0), (np.zeros((0, NP)) if jac else None)
-        P = pts[self.feet]
-        target = obs.foot_targets.reshape(-1, 3) if obs.foot_targets is not None else np.full((4, 3), np.nan)
-        planted = np.isfinite(target).all(1)
-        hold = np.where(planted[:, None], P - np.nan_to_num(target), 0.0) * self.scale
-        below = np.minimum(P @ obs.up - self.clearance - obs.floor, 0.0)
-        res = np.concatenate([hold.ravel(), below * self.scale])
+    def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
+        B = len(pts)
+        if not obs.contact_rows:                                                   # streaming: no rows at all
+            return np.zeros((B, 0)), (np.zeros((B, 0, NP)) if jac else None)
+        P = pts[:, self.feet]                                                      # (B, 4, 3)
+        planted = np.isfinite(obs.foot_targets).all(-1) & obs.has_floor[:, None]   # (B, 4)
+        hold = np.where(planted[..., None], P - np.nan_to_num(obs.foot_targets), 0.0) * self.scale
+        height = np.einsum("bpa,ba->bp", P, obs.up) - self.clearance - obs.floor[:, None]
+        below = np.where(obs.has_floor[:, None], np.minimum(height, 0.0), 0.0)
+        res = np.concatenate([hold.reshape(B, -1), below * self.scale], axis=1)
         if not jac:
             return res, None
-        dP = dpts[self.feet]                                             # (4, 3, NP)
-        d_hold = (dP * planted[:, None, None]).reshape(-1, NP) * self.scale
-        d_below = np.einsum("a,pan->pn", obs.up, dP) * (below < 0)[:, None] * self.scale
-        return res, np.concatenate([d_hold, d_below])
+        dP = dpts[:, self.feet]                                                    # (B, 4, 3, NP)
+        d_hold = (dP * planted[..., None, None]).reshape(B, -1, NP) * self.scale
+        d_below = np.einsum("ba,bpan->bpn", obs.up, dP) * (below < 0)[..., None] * self.scale
+        return res, np.concatenate([d_hold, d_below], axis=1)
 
 
-class _PoseCache:
-    """The Pose of the last parameter vector: the Jacobian is asked for at the point the
-    residuals were just evaluated at, so each point's kinematics runs once."""
+def bounded_lm(fun, normal, x0, lower, upper, iterations, damping=1e-3):
+    """Levenberg-Marquardt with each step projected into [lower, upper], for a batch of
+    independent problems solved side by side.
 
-    def __init__(self, rest, root_init):
-        self.rest, self.root_init, self.key, self.pose = rest, root_init, None, None
+    fun(x) -> residuals r (B, m) for x (B, n); normal(x_rows, rows, r_rows) -> the normal
+    equations J^T J (len(rows), n, n) and J^T r (len(rows), n) of problems `rows` at their
+    parameters x_rows and residuals r_rows. A single problem (x0 of shape (n,)) is a batch
+    of one: fun(x) -> (m,), normal(x, r) -> ((n, n), (n,)).
 
-    def __call__(self, p):
-        key = p.tobytes()
-        if key != self.key:
-            self.key, self.pose = key, Pose(p, self.rest, self.root_init)
-        return self.pose
-
-
-def bounded_lm(fun, jac, x0, lower, upper, iterations, damping=1e-3):
-    """Levenberg-Marquardt with each step projected into [lower, upper].
-
-    Marquardt's scaling (damping times diag(J^T J)); a step that does not lower the
-    cost is refused and the damping raised, one residual evaluation per iteration, so
-    the work per frame is fixed: `iterations` Jacobians and iterations + 1 residuals
-    (what scipy's max_nfev = iterations + 1 allows). Variables pinned at a bound
-    whose gradient pushes outward are held for the step (a projected method)."""
-    x = np.clip(np.asarray(x0, dtype=np.float64), lower, upper)
+    Marquardt's scaling (damping times diag(J^T J)); a step that does not lower a problem's
+    cost is refused and its damping raised, one residual evaluation per iteration, so the
+    work is fixed: `iterations` Jacobians and iterations + 1 residuals per problem (what
+    scipy's max_nfev = iterations + 1 allows). Variables pinned at a bound whose gradient
+    pushes outward are held for the step (a projected method): their rows and columns of
+    the damped normal matrix become the identity's, with a zero right-hand side."""
+    x0 = np.asarray(x0, dtype=np.float64)
+    if x0.ndim == 1:
+        def normal_one(x, rows, r):
+            A, g = normal(x[0], r[0])
+            return A[None], g[None]
+        return bounded_lm(lambda x: fun(x[0])[None], normal_one, x0[None], lower, upper, iterations, damping)[0]
+    x = np.clip(x0, lower, upper)
+    B, n = x.shape
     r = fun(x)
-    cost = r @ r
-    lam = damping
-    J = None
+    cost = np.einsum("bm,bm->b", r, r)
+    lam = np.full(B, float(damping))
+    A, g = np.empty((B, n, n)), np.empty((B, n))
+    stale = np.ones(B, bool)                 # problems whose Jacobian is not at their x
+    eye = np.eye(n, dtype=bool)
     for _ in range(iterations):
-        if J is None:
-            J = jac(x)
-            A, g = J.T @ J, J.T @ r
+        if stale.any():
+            rows = np.flatnonzero(stale)
+            A[rows], g[rows] = normal(x[rows], rows, r[rows])
+            stale[:] = False
         free = ~(((x <= lower) & (g > 0)) | ((x >= upper) & (g < 0)))
-        Af = A[np.ix_(free, free)]
-        step = np.zeros_like(x)
-        d = np.diag(Af)
-        # The damped normal matrix is symmetric positive definite: a Cholesky solve (LAPACK's
-        # posv, half the time of a general solve); info > 0 where it is not (numerically).
-        _, solution, info = lapack.dposv(Af + lam * np.diag(np.maximum(d, 1e-9 * max(d.max(), 1.0))), -g[free])
-        if info != 0:
-            lam *= 10.0
-            continue
-        step[free] = solution
+        d = np.diagonal(A, axis1=1, axis2=2)
+        d_max = np.where(free, d, 0.0).max(1)
+        damp = lam[:, None] * np.maximum(d, 1e-9 * np.maximum(d_max, 1.0)[:, None])
+        M = np.where(free[:, :, None] & free[:, None, :], A, 0.0)
+        M[:, eye] += np.where(free, damp, 1.0)
+        step, ok = _solve_spd(M, np.where(free, -g, 0.0))
         x_new = np.clip(x + step, lower, upper)
         r_new = fun(x_new)
-        cost_new = r_new @ r_new
-        if cost_new < cost:
-            x, r, cost, J = x_new, r_new, cost_new, None
-            lam = max(lam / 3.0, 1e-9)
-        else:
-            lam *= 4.0
+        cost_new = np.einsum("bm,bm->b", r_new, r_new)
+        better = ok & (cost_new < cost)
+        x[better], r[better], cost[better] = x_new[better], r_new[better], cost_new[better]
+        stale = better
+        lam = np.where(better, np.maximum(lam / 3.0, 1e-9), lam * np.where(ok, 4.0, 10.0))
     return x
+
+
+def _solve_spd(M: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched solve of the damped normal equations (symmetric positive definite, so LU
+    without trouble; one LAPACK call for the batch); a problem whose matrix is singular
+    (numerically) gets a zero step and ok False, so its damping rises."""
+    try:
+        return np.linalg.solve(M, b[..., None])[..., 0], np.ones(len(b), bool)
+    except np.linalg.LinAlgError:
+        step, ok = np.zeros_like(b), np.zeros(len(b), bool)
+        for i in range(len(b)):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                step[i], ok[i] = np.linalg.solve(M[i], b[i]), True
+        return step, ok
 
 
 def one_blas_thread():
@@ -328,6 +433,11 @@ def one_blas_thread():
     except ImportError:                     # no threadpoolctl: run as the environment says
         return contextlib.nullcontext()
     return threadpool_limits(1, user_api="blas")
+
+
+# Offline sweeps solve this many frames side by side at most (the Jacobians of a batch take
+# about 0.4 MB a frame).
+SWEEP_BATCH = 128
 
 
 class Refiner:
@@ -366,9 +476,11 @@ class Refiner:
     # --- parameters <-> poses -------------------------------------------------------
 
     def initial_params(self, local_rots: np.ndarray, root_pos: np.ndarray) -> np.ndarray:
-        """Network local rotations (24, 3, 3; root in the camera frame) and pelvis position."""
-        angles = clip_to_limits(matrix_to_euler_per_joint(local_rots[1:], EULER_ORDER[1:]))
-        return np.concatenate([angles.ravel(), np.zeros(3), root_pos])
+        """Network local rotations (..., 24, 3, 3; root in the camera frame) and pelvis
+        positions (..., 3) -> parameters (..., NP), the root's turn zero."""
+        angles = clip_to_limits(matrix_to_euler_per_joint(local_rots[..., 1:, :, :], EULER_ORDER[1:]))
+        lead = angles.shape[:-2]
+        return np.concatenate([angles.reshape(lead + (-1,)), np.zeros(lead + (3,)), root_pos], axis=-1)
 
     def local_rotations(self, params: np.ndarray, root_init: np.ndarray) -> np.ndarray:
         local = np.empty((NUM_JOINTS, 3, 3))
@@ -378,82 +490,107 @@ class Refiner:
 
     # --- residuals ---------------------------------------------------------------------
 
-    def _frame_terms(self, pose: Pose, obs: FrameObservations, jac: bool):
-        """This frame's residuals of self.terms (and Jacobian rows), plus the IMU sites'
+    def _frame_terms(self, pose: Pose, obs: Observations, jac: bool):
+        """A batch of frames' residuals of self.terms (and Jacobian rows), plus the IMU sites'
         positions S (and dS/dparams) for the acceleration term the caller adds. Every point
         the terms need is placed (and differentiated) in one pass."""
         pts = pose.attached(self._bones, self._offsets)
-        dpts = pose.point_jacobian(pts, self._bones) if jac else None               # (points, 3, NP)
+        dpts = pose.point_jacobian(pts, self._bones) if jac else None               # (B, points, 3, NP)
         res, rows = [], []
         for term in self.terms:
             r, J = term(pose, pts, dpts, obs, jac)
             res.append(r)
             if jac:
                 rows.append(J)
-        return res, rows, pts[self._sites], (dpts[self._sites] if jac else None)
+        return res, rows, pts[:, self._sites], (dpts[:, self._sites] if jac else None)
 
     def _site_positions(self, pose: Pose):
         return pose.attached(self.all_sites.bones, self.all_sites.offsets)
 
-    # --- streaming ---------------------------------------------------------------------
-
-    def _window(self, c: int) -> dict[int, float]:
-        """Frame -> coefficient of the acceleration at frame c (times (fps/n)^2)."""
-        n = self.span
-        return {c + n: 1.0, c: -2.0, c - n: 1.0}
-
-    def _acc_terms(self, t: int, sites, observations, streaming: bool) -> list:
-        """E_acc windows frame t enters, as (coefficient on S_t, the rest of the window,
-        the observations of the window's centre). Streaming: only the window that ends at t."""
-        n, F = self.span, len(observations)
-        centres = [t - n] if streaming else [t - n, t, t + n]
-        terms = []
+    def _acc_windows(self, frames: np.ndarray, sites: np.ndarray, obs: Observations, centres) -> AccelerationTerm:
+        """E_acc of `frames` (B,): the windows centred at frame + c for c in `centres` (streaming
+        (-n,): the window that ends at the frame; offline (-n, 0, n): all three it enters),
+        the other frames' sites (F, S, 3) held. A window past either end of the sequence
+        has trust 0."""
+        n, F = self.span, len(sites)
+        coef, other, target, trust = [], [], [], []
         for c in centres:
-            if c - n < 0 or c + n >= F:
-                continue
-            w = self._window(c)
-            coef = w.get(t, 0.0)
-            if coef != 0.0:
-                terms.append((coef, sum(k * sites[i] for i, k in w.items() if i != t), observations[c]))
-        return terms
+            centre = frames + c
+            exists = (centre - n >= 0) & (centre + n < F)
+            at = np.clip(centre, 0, F - 1)
+            rest = sum(w * sites[np.clip(centre + d, 0, F - 1)] for d, w in ((-n, 1.0), (0, -2.0), (n, 1.0)) if d != -c)
+            coef.append(np.full(len(frames), -2.0 if c == 0 else 1.0))
+            other.append(rest * exists[:, None, None])
+            target.append(obs.site_acc[at])
+            trust.append(obs.site_trust[at] * exists[:, None])
+        return AccelerationTerm(self.cfg, n, np.stack(coef, 1), np.stack(other, 1), np.stack(target, 1),
+                                np.stack(trust, 1))
 
-    def _solve(self, params0: np.ndarray, root_init: np.ndarray, obs: FrameObservations, terms: list):
-        """One frame's least squares -> (parameters, their Pose); terms from _acc_terms."""
-        acc = AccelerationTerm(self.cfg, self.span, terms)
-        pose_at = _PoseCache(self.rest, root_init)
+    def _solve(self, params0: np.ndarray, root_init: np.ndarray, obs: Observations, acc: AccelerationTerm):
+        """A batch of independent frames' least squares -> (parameters (B, NP), their Pose)."""
+        last = {}
 
-        def fun(p):
-            res, _, S, _ = self._frame_terms(pose_at(p), obs, False)
-            return np.concatenate(res + acc.residuals(S))
+        def fun(x, rows=None):
+            o, a, r0 = (obs, acc, root_init) if rows is None else (obs.take(rows), acc.take(rows), root_init[rows])
+            pose = Pose(x, self.rest, r0)
+            if rows is None:
+                last.update(x=x.copy(), pose=pose)
+            res, _, S, _ = self._frame_terms(pose, o, False)
+            return np.concatenate(res + [a.residuals(S)], axis=1)
 
-        def jac(p):
-            _, rows, _, dS = self._frame_terms(pose_at(p), obs, True)
-            return np.concatenate(rows + acc.jacobians(dS))
+        def blocks(x, rows):
+            """The terms' Jacobian blocks, dS and the acceleration term of problems rows at x."""
+            everything = len(rows) == len(params0)
+            if "x" in last and np.array_equal(last["x"][rows], x):      # the kinematics of the last residuals
+                pose = last["pose"] if everything else last["pose"].take(rows)
+            else:
+                pose = Pose(x, self.rest, root_init[rows])
+            o, a = (obs, acc) if everything else (obs.take(rows), acc.take(rows))
+            _, J, _, dS = self._frame_terms(pose, o, True)
+            return J, dS, a
 
-        x = self._minimise(fun, jac, params0)
-        return x, pose_at(x)
+        def jac(x, rows):
+            J, dS, a = blocks(x, rows)
+            return np.concatenate(J + [a.jacobians(dS)], axis=1)
+
+        def normal(x, rows, r):
+            J, dS, a = blocks(x, rows)
+            m = sum(block.shape[1] for block in J)
+            J_acc, r_acc = a.compact(dS, r[:, m:])
+            J = np.concatenate(J + [J_acc], axis=1)
+            Jt = J.transpose(0, 2, 1)
+            return Jt @ J, (Jt @ np.concatenate([r[:, :m], r_acc], axis=1)[..., None])[..., 0]
+
+        x = self._minimise(fun, jac, normal, params0)
+        return x, Pose(x, self.rest, root_init)
+
+    # --- streaming ---------------------------------------------------------------------
 
     def run_streaming(self, init_local: np.ndarray, init_root: np.ndarray, observations: list[FrameObservations],
                       progress=None):
         """(F, 24, 3, 3) network rotations, (F, 3) network pelvis positions -> refined
-        local rotations (F, 24, 3, 3) and pelvis positions (F, 3)."""
-        with one_blas_thread():
-            return self._run_streaming(init_local, init_root, observations, progress)
+        local rotations (F, 24, 3, 3) and pelvis positions (F, 3).
 
-    def _run_streaming(self, init_local, init_root, observations, progress=None, total=None):
-        F = len(observations)
+        Frame t is solved with t-n and t-2n held (a backward difference for the
+        acceleration at t-n), so the n frames t..t+n-1 depend on none of each other and are
+        solved side by side: the same solution as one frame at a time, which a live feed
+        would have n-1 frames (50 ms at 60 fps) later."""
+        with one_blas_thread():
+            return self._run_streaming(init_local, init_root, Observations.stack(observations), progress)
+
+    def _run_streaming(self, init_local, init_root, obs: Observations, progress=None, total=None):
+        F, n = len(obs.joints), self.span
         local = np.empty((F, NUM_JOINTS, 3, 3))
         root = np.empty((F, 3))
-        sites: list[np.ndarray] = []
-        for t in range(F):
-            p0 = self.initial_params(init_local[t], init_root[t])
-            _, pose = self._solve(p0, init_local[t, 0], observations[t],
-                                  self._acc_terms(t, sites, observations, streaming=True))
-            local[t] = pose.local
-            root[t] = pose.J[0]
-            sites.append(self._site_positions(pose))
+        sites = np.zeros((F, len(self.all_sites), 3))
+        params0 = self.initial_params(init_local, init_root)
+        for start in range(0, F, n):
+            frames = np.arange(start, min(start + n, F))
+            _, pose = self._solve(params0[frames], init_local[frames, 0], obs.take(frames),
+                                  self._acc_windows(frames, sites, obs, (-n,)))
+            local[frames], root[frames], sites[frames] = pose.local, pose.J[:, 0], self._site_positions(pose)
             if progress is not None:
-                progress(t + 1, total or F)
+                progress(frames[-1] + 1, total or F)
         return local, root
 
     # --- offline -----------------------------------------------------------------------
@@ -463,7 +600,9 @@ class Refiner:
         """A streaming pass, then sweeps over the sequence: every frame solved again with
         the others held at the current estimate (the accelerations at t-n, t and t+n it
         enters). Each problem stays one frame big, so the cost is linear in the sequence
-        length."""
+        length; frames that share no window are solved side by side (a sweep takes the
+        frames t with (t // n) mod 3 = 0, then 1, then 2: no two of one such set are n or
+        2n apart)."""
         import multiprocessing
         c = self.cfg
         F = len(observations)
@@ -473,7 +612,7 @@ class Refiner:
             return self._run_offline_windows(init_local, init_root, observations, progress)
         self.windows_solved = 1
         with one_blas_thread():
-            return self._run_offline(init_local, init_root, observations, progress)
+            return self._run_offline(init_local, init_root, Observations.stack(observations), progress)
 
     def _run_offline_windows(self, init_local, init_root, observations, progress=None):
         """Windows over the sequence, one per worker process, overlapping by window_overlap
@@ -501,38 +640,45 @@ class Refiner:
         self.windows_solved = len(spans)
         return local, root
 
-    def _run_offline(self, init_local, init_root, observations, progress=None):
-        F = len(observations)
+    def _run_offline(self, init_local, init_root, obs: Observations, progress=None):
+        F, n = len(obs.joints), self.span
         total = F * (1 + self.cfg.sweeps)
         # Start from the streaming solution; then sweep with both neighbours known.
-        s_local, s_root = self._run_streaming(init_local, init_root, observations, progress, total)
-        roots = [init_local[t, 0] for t in range(F)]
-        params = [self.initial_params(s_local[t], s_root[t]) for t in range(F)]
-        for t in range(F):                      # root turn relative to the network's, as in streaming
-            params[t][ROOT_ANGLES] = matrix_to_euler(roots[t].T @ s_local[t, 0], ROOT_ORDER)
-        poses = [Pose(params[t], self.rest, roots[t]) for t in range(F)]
-        sites = [self._site_positions(pose) for pose in poses]
-        for sweep in range(self.cfg.sweeps):
-            for t in range(F):
-                params[t], poses[t] = self._solve_centred(t, params, roots, sites, observations)
-                sites[t] = self._site_positions(poses[t])
-                if progress is not None:
-                    progress(F * (1 + sweep) + t + 1, total)
-        return np.stack([pose.local for pose in poses]), np.stack([pose.J[0] for pose in poses])
-
-    def _solve_centred(self, t, params, roots, sites, observations):
-        return self._solve(params[t], roots[t], observations[t],
-                           self._acc_terms(t, sites, observations, streaming=False))
+        s_local, s_root = self._run_streaming(init_local, init_root, obs, progress, total)
+        roots = init_local[:, 0]
+        params = self.initial_params(s_local, s_root)
+        # The root's turn relative to the network's, as in streaming.
+        params[:, ROOT_ANGLES] = matrix_to_euler(roots.transpose(0, 2, 1) @ s_local[:, 0], ROOT_ORDER)
+        pose = Pose(params, self.rest, roots)
+        local, root, sites = pose.local.copy(), pose.J[:, 0].copy(), self._site_positions(pose)
+        colour = (np.arange(F) // n) % 3
+        done = F
+        for _ in range(self.cfg.sweeps):
+            for c in range(3):
+                same = np.flatnonzero(colour == c)
+                for frames in np.array_split(same, max(1, -(-len(same) // SWEEP_BATCH))):
+                    if not len(frames):
+                        continue
+                    params[frames], pose = self._solve(params[frames], roots[frames], obs.take(frames),
+                                                       self._acc_windows(frames, sites, obs, (-n, 0, n)))
+                    local[frames], root[frames], sites[frames] = pose.local, pose.J[:, 0], self._site_positions(pose)
+                    done += len(frames)
+                    if progress is not None:
+                        progress(done, total)
+        return local, root
 
     # --- the solver --------------------------------------------------------------------
 
-    def _minimise(self, fun, jac, x0):
-        """At most `iterations` steps from x0 inside the bounds; fun/jac: residuals, Jacobian."""
+    def _minimise(self, fun, jac, normal, x0):
+        """At most `iterations` steps from x0 (B, NP) inside the bounds; fun(x, rows), jac(x, rows):
+        residuals and Jacobians of problems `rows` (all when None) at x; normal: bounded_lm's."""
         c = self.cfg
         if c.solver == "scipy":
             x0 = np.clip(x0, self.lower + 1e-9, self.upper - 1e-9)
-            return least_squares(fun, x0, jac=jac, bounds=(self.lower, self.upper), method="trf",
-                                 max_nfev=c.iterations + 1, x_scale="jac").x
+            return np.stack([least_squares(lambda p: fun(p[None], [i])[0], x0[i], jac=lambda p: jac(p[None], [i])[0],
+                                           bounds=(self.lower, self.upper), method="trf",
+                                           max_nfev=c.iterations + 1, x_scale="jac").x
+                             for i in range(len(x0))])
         if c.solver != "lm":
             raise ValueError(f"unknown solver {c.solver!r} (lm or scipy)")
-        return bounded_lm(fun, jac, x0, self.lower, self.upper, c.iterations, c.damping)
+        return bounded_lm(fun, normal, x0, self.lower, self.upper, c.iterations, c.damping)

@@ -99,22 +99,25 @@ def test_limits_table_is_complete_and_mirrored():
 
 
 def test_pose_matches_generic_kinematics_and_its_jacobians_match_finite_differences(template):
+    """A batch of three different poses: each frame's kinematics and Jacobians are its own."""
     from core.refiner import NP, Pose
     from core.rotations import axis_angle_to_matrix as aa2m
     rng = np.random.default_rng(4)
     s = _scene(template, frames=3)
     refiner = s["refiner"]
-    params = np.concatenate([rng.uniform(-0.4, 0.4, NP - 3), [0.1, -0.2, 4.0]])
-    root_init = aa2m(np.array([np.pi, 0.2, 0.1]))
+    params = np.concatenate([rng.uniform(-0.4, 0.4, (3, NP - 3)), [[0.1, -0.2, 4.0]] * 3], axis=1)
+    root_init = aa2m(np.array([[np.pi, 0.2, 0.1], [np.pi, -0.3, 0.0], [2.5, 0.1, -0.2]]))
     pose = Pose(params, s["rest"], root_init)
-    local = refiner.local_rotations(params, root_init)
-    G, J = forward_kinematics(local, s["rest"] - s["rest"][0], params[-3:])
-    np.testing.assert_allclose(pose.G, G, atol=1e-12)
-    np.testing.assert_allclose(pose.J, J, atol=1e-12)
+    for b in range(3):
+        local = refiner.local_rotations(params[b], root_init[b])
+        G, J = forward_kinematics(local, s["rest"] - s["rest"][0], params[b, -3:])
+        np.testing.assert_allclose(pose.G[b], G, atol=1e-12)
+        np.testing.assert_allclose(pose.J[b], J, atol=1e-12)
     bones = np.arange(24)
-    points = pose.attached(bones, rng.normal(scale=0.1, size=(24, 3)))
-    offsets = np.einsum("nba,nb->na", pose.G, points - pose.J)          # the same points, in bone frames
+    offsets = rng.normal(scale=0.1, size=(24, 3))
+    points = pose.attached(bones, offsets)
     dP, dR = pose.point_jacobian(points, bones), pose.rotation_jacobian(bones)
+    assert dP.shape == (3, 24, 3, NP) and dR.shape == (3, 24, 3, 3, NP)
     h = 1e-6
     for k in rng.choice(NP, 12, replace=False):
         e = np.zeros(NP)
@@ -124,6 +127,8 @@ def test_pose_matches_generic_kinematics_and_its_jacobians_match_finite_differen
         fd_r = (plus.G - minus.G) / (2 * h)
         np.testing.assert_allclose(dP[..., k], fd_p, atol=1e-6)
         np.testing.assert_allclose(dR[..., k], fd_r, atol=1e-6)
+    sub = pose.take(np.array([2, 0]))
+    np.testing.assert_allclose(sub.point_jacobian(sub.attached(bones, offsets), bones), dP[[2, 0]], atol=1e-12)
 
 
 def test_bounded_lm_solves_a_bounded_problem_and_respects_the_box():
@@ -137,7 +142,11 @@ def test_bounded_lm_solves_a_bounded_problem_and_respects_the_box():
     def jac(x):
         return np.vstack([np.eye(3), 0.1 * np.diag(np.cos(x))])
 
-    x = bounded_lm(fun, jac, np.zeros(3), lower, upper, iterations=20)
+    def normal(x, r):
+        J = jac(x)
+        return J.T @ J, J.T @ r
+
+    x = bounded_lm(fun, normal, np.zeros(3), lower, upper, iterations=20)
     assert np.all(x >= lower) and np.all(x <= upper)
     np.testing.assert_allclose(x[1:], [1.0, -1.0], atol=1e-9)          # pinned at the bounds
     assert abs(x[0] + 0.1 * np.sin(x[0]) * 0.1 * np.cos(x[0]) - 0.5) < 1e-3   # stationary in the free one
@@ -193,3 +202,49 @@ def test_a_refiner_started_at_the_truth_stays_there(template, tmp_path):
     lean_mm = 1000 * ((J2[first:, neck] - J2[first:, pelvis]) - (J[first:, neck] - J[first:, pelvis]))[:, 2].mean()
     assert abs(lean_mm) < 3.0, lean_mm
     assert mpjpe(J2[first:], J[first:]) < 5.0           # mm, root-aligned
+
+
+def test_frames_solved_side_by_side_get_each_their_own_solution(template):
+    """The batched solver is the one-frame solver run B times: a batch of frames gives the
+    same parameters as each frame alone, and the compacted acceleration rows the same normal
+    equations as the full ones."""
+    from core.refiner import Observations
+    s = _scene(template, frames=24, seed=3)
+    refiner = s["refiner"]
+    obs = Observations.stack(s["obs"])
+    n = refiner.span
+    sites = refiner._site_positions(_pose_of(refiner, s["noisy"], s["root_n"]))
+    frames = np.array([2 * n + 1, 3 * n, 5 * n + 2])
+    params0 = refiner.initial_params(s["noisy"][frames], s["root_n"][frames])
+    acc = refiner._acc_windows(frames, sites, obs, (-n, 0, n))
+    together, _ = refiner._solve(params0, s["noisy"][frames, 0], obs.take(frames), acc)
+    for i, f in enumerate(frames):
+        alone, _ = refiner._solve(params0[i:i + 1], s["noisy"][[f], 0], obs.take([f]),
+                                  refiner._acc_windows(np.array([f]), sites, obs, (-n, 0, n)))
+        np.testing.assert_allclose(together[i], alone[0], atol=1e-9)
+    assert np.abs(together - params0).max() > 1e-3                    # it did move
+
+
+def test_compacted_acceleration_rows_give_the_full_normal_equations(template):
+    from core.refiner import NP, Observations
+    rng = np.random.default_rng(5)
+    s = _scene(template, frames=24, seed=3)
+    refiner = s["refiner"]
+    obs = Observations.stack(s["obs"])
+    n = refiner.span
+    sites = rng.normal(size=(24, len(refiner.all_sites), 3))
+    frames = np.array([0, n, 2 * n + 1, 23])                           # windows past both ends included
+    acc = refiner._acc_windows(frames, sites, obs, (-n, 0, n))
+    dS = rng.normal(size=(len(frames), len(refiner.all_sites), 3, NP))
+    res = acc.residuals(sites[frames] + 0.01)
+    J = acc.jacobians(dS)
+    Jc, rc = acc.compact(dS, res)
+    assert Jc.shape[1] == J.shape[1] // 3
+    Jt, Jct = J.transpose(0, 2, 1), Jc.transpose(0, 2, 1)
+    np.testing.assert_allclose(Jct @ Jc, Jt @ J, rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose((Jct @ rc[..., None]), (Jt @ res[..., None]), rtol=1e-10, atol=1e-8)
+
+
+def _pose_of(refiner, local, root):
+    from core.refiner import Pose
+    return Pose(refiner.initial_params(local, root), refiner.rest, local[:, 0])
