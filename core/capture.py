@@ -201,12 +201,15 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
 
 
 def run_network(net: HybridCapNetwork, inputs: TakeInputs, mode: str = "offline") -> NetworkOutput:
-    """Stage 2: the network over the take, in one batch (offline) or frame by frame (streaming)."""
+    """Stage 2: the network over the take, in one batch (offline) or causally (streaming: the
+    refiner's n frames at a time, the frames its streaming pass solves together)."""
     if net.num_imus != len(inputs.sites):
         raise InputError(f"the network was trained with {net.num_imus} IMUs; the take has {len(inputs.sites)}")
     x = inputs.features()
     rest = inputs.body.rest_joints
-    return net.run(x, rest)[0] if mode == "offline" else net.run_streaming(x, rest)
+    if mode == "offline":
+        return net.run(x, rest)[0]
+    return net.run_streaming(x, rest, span_frames(inputs.fps))
 
 
 def network_accelerations(G: np.ndarray, J: np.ndarray, sites, fps: float, n: int) -> np.ndarray:

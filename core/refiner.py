@@ -438,6 +438,9 @@ def one_blas_thread():
 # Offline sweeps solve this many frames side by side at most (the Jacobians of a batch take
 # about 0.4 MB a frame).
 SWEEP_BATCH = 128
+# Offline, the streaming pass that starts the sweeps runs in pieces of about this many frames side
+# by side (each from its own start); the sweeps then join them.
+OFFLINE_SEGMENT_FRAMES = 240
 
 
 class Refiner:
@@ -507,16 +510,17 @@ class Refiner:
     def _site_positions(self, pose: Pose):
         return pose.attached(self.all_sites.bones, self.all_sites.offsets)
 
-    def _acc_windows(self, frames: np.ndarray, sites: np.ndarray, obs: Observations, centres) -> AccelerationTerm:
+    def _acc_windows(self, frames: np.ndarray, sites: np.ndarray, obs: Observations, centres,
+                     first: np.ndarray | int = 0) -> AccelerationTerm:
         """E_acc of `frames` (B,): the windows centred at frame + c for c in `centres` (streaming
         (-n,): the window that ends at the frame; offline (-n, 0, n): all three it enters),
-        the other frames' sites (F, S, 3) held. A window past either end of the sequence
-        has trust 0."""
+        the other frames' sites (F, S, 3) held. A window past either end of the sequence, or
+        reaching before a frame's `first` (its streaming segment's start), has trust 0."""
         n, F = self.span, len(sites)
         coef, other, target, trust = [], [], [], []
         for c in centres:
             centre = frames + c
-            exists = (centre - n >= 0) & (centre + n < F)
+            exists = (centre - n >= first) & (centre + n < F)
             at = np.clip(centre, 0, F - 1)
             rest = sum(w * sites[np.clip(centre + d, 0, F - 1)] for d, w in ((-n, 1.0), (0, -2.0), (n, 1.0)) if d != -c)
             coef.append(np.full(len(frames), -2.0 if c == 0 else 1.0))
@@ -578,19 +582,27 @@ class Refiner:
         with one_blas_thread():
             return self._run_streaming(init_local, init_root, Observations.stack(observations), progress)
 
-    def _run_streaming(self, init_local, init_root, obs: Observations, progress=None, total=None):
+    def _run_streaming(self, init_local, init_root, obs: Observations, progress=None, total=None, segments=1):
+        """The streaming pass; with segments > 1, the sequence cut into that many pieces, each
+        streamed from its own start (no acceleration history there) and all in lock step."""
         F, n = len(obs.joints), self.span
         local = np.empty((F, NUM_JOINTS, 3, 3))
         root = np.empty((F, 3))
         sites = np.zeros((F, len(self.all_sites), 3))
         params0 = self.initial_params(init_local, init_root)
-        for start in range(0, F, n):
-            frames = np.arange(start, min(start + n, F))
+        edges = np.linspace(0, F, max(1, segments) + 1).round().astype(int)
+        first = np.repeat(edges[:-1], np.diff(edges))                  # each frame's segment start
+        done = 0
+        for k in range(0, int(np.diff(edges).max(initial=0)), n):
+            frames = np.concatenate([np.arange(a + k, min(a + k + n, b)) for a, b in zip(edges, edges[1:])])
+            if not len(frames):
+                continue
             _, pose = self._solve(params0[frames], init_local[frames, 0], obs.take(frames),
-                                  self._acc_windows(frames, sites, obs, (-n,)))
+                                  self._acc_windows(frames, sites, obs, (-n,), first[frames]))
             local[frames], root[frames], sites[frames] = pose.local, pose.J[:, 0], self._site_positions(pose)
+            done += len(frames)
             if progress is not None:
-                progress(frames[-1] + 1, total or F)
+                progress(done, total or F)
         return local, root
 
     # --- offline -----------------------------------------------------------------------
@@ -644,7 +656,8 @@ class Refiner:
         F, n = len(obs.joints), self.span
         total = F * (1 + self.cfg.sweeps)
         # Start from the streaming solution; then sweep with both neighbours known.
-        s_local, s_root = self._run_streaming(init_local, init_root, obs, progress, total)
+        s_local, s_root = self._run_streaming(init_local, init_root, obs, progress, total,
+                                              segments=max(1, F // OFFLINE_SEGMENT_FRAMES))
         roots = init_local[:, 0]
         params = self.initial_params(s_local, s_root)
         # The root's turn relative to the network's, as in streaming.

@@ -44,8 +44,9 @@ def test_numpy_matches_torch_batch_and_streaming(tmp_path, template, cfg):
         for field in ("fk_joints", "root", "local"):
             np.testing.assert_allclose(getattr(step, field)[0], ref[twin[field]][0, t].numpy(), atol=1e-5,
                                        err_msg=f"{field} frame {t}")
-    streamed = net.run_streaming(x, rest)
-    np.testing.assert_allclose(streamed.fk_joints, out.fk_joints, atol=1e-9)
+    for frames_per_call in (1, 4, 7):                   # 7: the last call a partial one
+        streamed = net.run_streaming(x, rest, frames_per_call)
+        np.testing.assert_allclose(streamed.fk_joints, out.fk_joints, atol=1e-9, err_msg=str(frames_per_call))
 
 
 def _exported(path, seed, **cfg):

@@ -248,3 +248,17 @@ def test_compacted_acceleration_rows_give_the_full_normal_equations(template):
 def _pose_of(refiner, local, root):
     from core.refiner import Pose
     return Pose(refiner.initial_params(local, root), refiner.rest, local[:, 0])
+
+
+def test_an_offline_start_streamed_in_segments_is_as_accurate_as_one_stream(template, monkeypatch):
+    """Offline, the streaming pass runs in pieces side by side, each from its own start; the
+    sweeps join them, so the result is as accurate as from one stream over the sequence."""
+    import core.refiner as refiner_module
+    s = _scene(template, frames=250, seed=2)
+    one = s["refiner"].run_offline(s["noisy"], s["root_n"], s["obs"])
+    monkeypatch.setattr(refiner_module, "OFFLINE_SEGMENT_FRAMES", 60)          # 4 pieces
+    pieces = s["refiner"].run_offline(s["noisy"], s["root_n"], s["obs"])
+    e_one, e_pieces = _evaluate(s, *one)[0], _evaluate(s, *pieces)[0]
+    assert np.abs(pieces[1] - one[1]).max() > 1e-6                            # the pieces really ran
+    assert abs(e_pieces - e_one) < 1.0, (e_one, e_pieces)                     # mm
+    assert e_pieces < 0.8 * _evaluate(s, s["noisy"], s["root_n"])[0]
