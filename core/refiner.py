@@ -37,9 +37,9 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import pairwise
 
 import numpy as np
-from scipy.linalg import lapack
 from scipy.optimize import least_squares
 
 from .acceleration import ACC_SPAN_S, span_frames
@@ -127,14 +127,14 @@ class Pose:
         angles[:, 0] = params[:, ROOT_ANGLES]
         self.trans = params[:, ROOT_TRANSLATION]
         # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
-        R = axis_rotations(_ORDER_AXES_B(B), np.take_along_axis(angles, ORDER_AXES[None], axis=2))  # (B, 24, 3, 3, 3)
+        R = axis_rotations(_order_axes_batch(B), np.take_along_axis(angles, ORDER_AXES[None], axis=2))  # (B, 24, 3, 3, 3)
         self._R3, self._R32 = R[:, :, 2], R[:, :, 2] @ R[:, :, 1]
         local = self._R32 @ R[:, :, 0]
         local[:, 0] = root_init @ local[:, 0]
         self.local, self.root_init, self.rest = local, root_init, rest
         self.G, self.J = forward_kinematics(local, rest, self.trans - rest[0])      # the root at trans
 
-    def take(self, rows: np.ndarray) -> "Pose":
+    def take(self, rows: np.ndarray) -> Pose:
         """The same poses for a subset of the batch (no kinematics recomputed)."""
         pose = object.__new__(Pose)
         for name in ("trans", "_R3", "_R32", "local", "root_init", "G", "J"):
@@ -199,7 +199,7 @@ class Pose:
 _UNIT = np.eye(3)
 
 
-def _ORDER_AXES_B(B: int) -> np.ndarray:
+def _order_axes_batch(B: int) -> np.ndarray:
     return np.broadcast_to(ORDER_AXES, (B,) + ORDER_AXES.shape)
 
 
@@ -221,7 +221,7 @@ class Observations:
     contact_rows: bool            # whether E_contact has rows: some frame of the whole sequence has a floor
 
     @classmethod
-    def stack(cls, frames: list[FrameObservations]) -> "Observations":
+    def stack(cls, frames: list[FrameObservations]) -> Observations:
         F = len(frames)
         targets = np.full((F, 4, 3), np.nan)
         up, floor, has_floor = np.zeros((F, 3)), np.zeros(F), np.zeros(F, bool)
@@ -237,7 +237,7 @@ class Observations:
                    field("imu_observed", bool), field("site_acc"), field("site_trust"), targets, up, floor, has_floor,
                    bool(has_floor.any()))
 
-    def take(self, rows: np.ndarray) -> "Observations":
+    def take(self, rows: np.ndarray) -> Observations:
         return Observations(**{k: v[rows] if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()})
 
 
@@ -594,7 +594,7 @@ class Refiner:
         first = np.repeat(edges[:-1], np.diff(edges))                  # each frame's segment start
         done = 0
         for k in range(0, int(np.diff(edges).max(initial=0)), n):
-            frames = np.concatenate([np.arange(a + k, min(a + k + n, b)) for a, b in zip(edges, edges[1:])])
+            frames = np.concatenate([np.arange(a + k, min(a + k + n, b)) for a, b in pairwise(edges)])
             if not len(frames):
                 continue
             _, pose = self._solve(params0[frames], init_local[frames, 0], obs.take(frames),
@@ -688,10 +688,11 @@ class Refiner:
         c = self.cfg
         if c.solver == "scipy":
             x0 = np.clip(x0, self.lower + 1e-9, self.upper - 1e-9)
-            return np.stack([least_squares(lambda p: fun(p[None], [i])[0], x0[i], jac=lambda p: jac(p[None], [i])[0],
-                                           bounds=(self.lower, self.upper), method="trf",
-                                           max_nfev=c.iterations + 1, x_scale="jac").x
-                             for i in range(len(x0))])
+            def one(i):                      # scipy solves one problem at a time
+                return least_squares(lambda p: fun(p[None], [i])[0], x0[i], jac=lambda p: jac(p[None], [i])[0],
+                                     bounds=(self.lower, self.upper), method="trf",
+                                     max_nfev=c.iterations + 1, x_scale="jac").x
+            return np.stack([one(i) for i in range(len(x0))])
         if c.solver != "lm":
             raise ValueError(f"unknown solver {c.solver!r} (lm or scipy)")
         return bounded_lm(fun, normal, x0, self.lower, self.upper, c.iterations, c.damping)
