@@ -1,4 +1,4 @@
-"""The HybridCap network in numpy: batch over a sequence, or one frame at a time.
+"""The HybridCap network in numpy: batch over a sequence, or a few frames at a time.
 
 Runs the weights exported by training/export.py (see its docstring for the
 file layout) with the same maths as training/model.py: residual recurrent

@@ -33,7 +33,7 @@ class HybridCapSettings(bpy.types.PropertyGroup):
     tpose_frame: IntProperty(name="T-pose Frame", min=0, description="Video frame (from 0) of the T-pose")
     residuals: StringProperty(name="Calibration Residuals", description="Per-sensor residuals of the last calibration")
     mode: EnumProperty(name="Mode", items=(("offline", "Offline", "Whole take at once (windows over the sequence)"),
-                                           ("streaming", "Streaming", "Frame by frame, as live capture would")))
+                                           ("streaming", "Streaming", "Causally, as a live capture would (each result under 1/15 s behind its frame)")))
     motion_path: StringProperty(name="Motion", subtype="FILE_PATH", description="The captured motion (.npz)")
     action_name: StringProperty(name="Action", description="Name of the new action (default: the take's name)")
     frame_start: IntProperty(name="Start Frame", default=1, description="Scene frame of the motion's first frame")
