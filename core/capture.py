@@ -21,7 +21,7 @@ from .calibration import Calibration, load_calibration
 from .camera import Intrinsics
 from .errors import InputError
 from .features import assemble
-from .grounding import Ground, contact_targets, find_ground, sole_clearance
+from .grounding import Ground, ankle_acceleration, contact_targets, find_ground, sole_clearance
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
@@ -32,6 +32,7 @@ from .network import NETWORK_PATH, HybridCapNetwork, NetworkOutput
 from .refiner import FrameObservations, Refiner, RefinerConfig
 from .root_solve import root_normal_equations
 from .root_track import track_root
+from .skeleton import JOINT_INDEX
 from .take import TAKE_FILE, Take
 from .take_calibration import calibrate_take, take_keypoints
 from .template import load_template
@@ -82,17 +83,30 @@ class TakeInputs:
         return np.where(self.imu.observed[..., None], self.calibration.accelerations(self.imu.acc), 0.0)
 
     @cached_property
-    def shin_acceleration(self) -> np.ndarray | None:
-        """(F, 2) the left and right lower-leg IMUs' acceleration magnitudes (NaN where
-        unobserved), or None when the take has no IMU on a lower leg (core.grounding's cue)."""
-        sites = ("left_lower_leg", "right_lower_leg")
-        if not any(s in self.sites for s in sites):
+    def ankle_acceleration(self) -> np.ndarray | None:
+        """(F, 2) the left and right ankles' acceleration magnitudes from the lower-leg IMUs
+        (core.grounding.ankle_acceleration; NaN where the IMU, or a frame its second
+        difference needs, is unobserved), or None when the take has no IMU on a lower leg
+        (core.grounding's contact cue)."""
+        legs = (("left_lower_leg", "left_ankle"), ("right_lower_leg", "right_ankle"))
+        if not any(site in self.sites for site, _ in legs):
             return None
+        n = span_frames(self.fps)
         out = np.full((self.frames, 2), np.nan)
-        for k, s in enumerate(sites):
-            if s in self.sites:
-                n = self.sites.index(s)
-                out[:, k] = np.where(self.imu.observed[:, n], np.linalg.norm(self.accelerations[:, n], axis=1), np.nan)
+        rest = self.body.rest_joints
+        for k, (site, ankle) in enumerate(legs):
+            if site not in self.sites:
+                continue
+            i = self.sites.index(site)
+            sensor = self.body.imu_sites((site,))
+            bone, offset = sensor.bones[0], sensor.offsets[0]
+            acc = ankle_acceleration(self.accelerations[:, i], self.orientations[:, i],
+                                     rest[JOINT_INDEX[ankle]] - rest[bone] - offset, self.fps)
+            seen = self.imu.observed[:, i].copy()
+            for shift in range(1, n + 1):          # the second difference reaches n frames each way
+                seen[shift:] &= self.imu.observed[:-shift, i]
+                seen[:-shift] &= self.imu.observed[shift:, i]
+            out[:, k] = np.where(seen, np.linalg.norm(acc, axis=1), np.nan)
         return out
 
     def features(self, sites=None) -> np.ndarray:
@@ -237,10 +251,10 @@ def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") 
 
 def ground_of(joints: np.ndarray, inputs: TakeInputs) -> Ground:
     """core.grounding.find_ground for a take's camera-frame joints: up from its calibration,
-    the lower-leg IMUs' stillness as a contact cue."""
-    body, calibration, shin = inputs.body, inputs.calibration, inputs.shin_acceleration
+    the ankles' stillness from the lower-leg IMUs as a contact cue."""
+    body, calibration, ankle = inputs.body, inputs.calibration, inputs.ankle_acceleration
     return find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None),
-                       calibration.pitch_deg, calibration.roll_deg, None if shin is None else shin[:len(joints)])
+                       calibration.pitch_deg, calibration.roll_deg, None if ankle is None else ankle[:len(joints)])
 
 
 def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray,

@@ -7,11 +7,13 @@ heights above the floor in the template's rest pose. A dancer has a foot on the 
 most frames, so the floor is a low percentile of the lower sole over the take, not its
 single lowest point (one noisy frame would float every other). A foot is in contact where
 its sole is near the floor, it hardly moves across it and, where a lower-leg IMU is worn,
-the shin is nearly still (a planted shin's acceleration is about 1 m/s^2 against 3-12 in
-the air on the rendered takes). The IMU makes the contacts sure rather than many: on the
-demo and three rendered takes precision 97 % and recall 48 % against the truth's; taken
-as an alternative to the foot's speed instead, recall rose to 69 % but the false contacts
-pinned moving feet and cost 5 mm of MPJPE.
+the ankle is nearly still. The ankle's acceleration comes from the IMU alone
+(ankle_acceleration: the sensor's acceleration plus the turn of its bone about it), so a
+shin that pivots about a planted ankle, which accelerates the sensor, does not veto the
+contact. On the demo and three rendered takes it found 65-75 % of the truth's contacts at
+96-100 % precision, where the sensor's own acceleration (under 2.5 m/s^2) found 53-65 % at
+92-98 %. Taken as an alternative to the foot's speed instead, recall rose to 69 % but the
+false contacts pinned moving feet and cost 5 mm of MPJPE.
 
 The world frame: Y up (= -gravity), the floor at y = 0, the camera above the origin at
 the floor's distance, tilted by the calibration's pitch and roll (core.motion's world,
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .acceleration import padded_second_difference, span_frames
 from .calibration import camera_from_world_tilt, camera_up
 from .camera import Extrinsics
 from .skeleton import JOINT_INDEX
@@ -33,7 +36,7 @@ FOOT_JOINTS = ((JOINT_INDEX["left_ankle"], JOINT_INDEX["left_foot"]),
 FLOOR_PERCENTILE = 20.0        # of the lower sole's height over the take
 CONTACT_HEIGHT = 0.08          # m: a sole this near the floor may be standing on it
 CONTACT_SPEED = 0.5            # m/s across the floor: faster is a foot sliding or stepping
-SHIN_STILL_ACC = 2.5           # m/s^2: a lower-leg IMU this still is on a planted foot
+ANKLE_STILL_ACC = 3.5          # m/s^2: an ankle this still (from its lower-leg IMU) is on a planted foot
 MIN_CONTACT_FRAMES = 3
 
 
@@ -98,14 +101,23 @@ def runs(flags: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
+def ankle_acceleration(site_acc: np.ndarray, bone_ori: np.ndarray, site_to_ankle: np.ndarray,
+                       fps: float) -> np.ndarray:
+    """(F, 3) a lower-leg IMU's acceleration and (F, 3, 3) its bone's orientation (one frame,
+    gravity removed), site_to_ankle (3,) the ankle from the sensor in the bone's rest frame ->
+    (F, 3) the ankle's acceleration: the sensor's plus the second difference of
+    R site_to_ankle, over the same +-1/15 s as the accelerations the refiner compares."""
+    return site_acc + padded_second_difference(bone_ori @ site_to_ankle, fps, span_frames(fps))
+
+
 def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray,
-                    shin_acc: np.ndarray | None = None) -> np.ndarray:
-    """(F, 2) heights above the floor, speeds and (optional) the shins' IMU acceleration
-    magnitudes (NaN where unobserved) -> (F, 2) contacts, runs shorter than
-    MIN_CONTACT_FRAMES dropped."""
+                    ankle_acc: np.ndarray | None = None) -> np.ndarray:
+    """(F, 2) heights above the floor, speeds and (optional) the ankles' acceleration
+    magnitudes from their lower-leg IMUs (NaN where unobserved) -> (F, 2) contacts, runs
+    shorter than MIN_CONTACT_FRAMES dropped."""
     still = speed < CONTACT_SPEED
-    if shin_acc is not None:               # an unobserved shin does not veto
-        still &= np.nan_to_num(shin_acc, nan=0.0) < SHIN_STILL_ACC
+    if ankle_acc is not None:              # an unobserved ankle does not veto
+        still &= np.nan_to_num(ankle_acc, nan=0.0) < ANKLE_STILL_ACC
     c = (heights_above_floor < CONTACT_HEIGHT) & still
     for k in range(c.shape[1]):
         for a, b in runs(c[:, k]):
@@ -115,18 +127,19 @@ def detect_contacts(heights_above_floor: np.ndarray, speed: np.ndarray,
 
 
 def find_ground(joints: np.ndarray, fps: float, rest_joints: np.ndarray, vertices=None,
-                pitch_deg: float = 0.0, roll_deg: float = 0.0, shin_acc: np.ndarray | None = None) -> Ground:
+                pitch_deg: float = 0.0, roll_deg: float = 0.0, ankle_acc: np.ndarray | None = None) -> Ground:
     """Camera-frame joints (F, 24, 3) -> the floor below them and the feet's contacts.
-    shin_acc (F, 2): the left and right lower-leg IMUs' acceleration magnitudes, if worn."""
+    ankle_acc (F, 2): the left and right ankles' acceleration magnitudes from lower-leg IMUs,
+    if worn (NaN where unobserved)."""
     up = camera_up(pitch_deg, roll_deg)
     clearance = sole_clearance(rest_joints, vertices)
     h = sole_heights(joints, up, clearance)
     speed = foot_speed(joints, up, fps)
     floor = float(np.percentile(h.min(1), FLOOR_PERCENTILE)) if len(h) else -1.5
-    contacts = detect_contacts(h - floor, speed, shin_acc)
+    contacts = detect_contacts(h - floor, speed, ankle_acc)
     if contacts.any():                       # the floor where the feet stand, not where they pass
         floor = float(np.median(h[contacts]))
-        contacts = detect_contacts(h - floor, speed, shin_acc)
+        contacts = detect_contacts(h - floor, speed, ankle_acc)
     return Ground(up, -floor, contacts, pitch_deg, roll_deg)
 
 

@@ -85,13 +85,34 @@ def test_a_capture_keeps_its_floor_in_the_motion_file_and_the_shot_stands_on_it(
         standing_camera(motion, "floor")
 
 
-def test_a_moving_shin_vetoes_a_contact_and_an_unobserved_one_does_not():
+def test_a_moving_ankle_vetoes_a_contact_and_an_unobserved_one_does_not():
     from core.grounding import detect_contacts
     h = np.full((10, 2), 0.01)
     speed = np.full((10, 2), 0.1)
-    shin = np.full((10, 2), 0.8)
-    shin[:, 0] = 6.0                                  # the left shin swings: not planted
-    shin[:, 1] = np.nan                               # the right one has no data: geometry decides
-    c = detect_contacts(h, speed, shin)
+    ankle = np.full((10, 2), 0.8)
+    ankle[:, 0] = 6.0                                 # the left ankle swings: not planted
+    ankle[:, 1] = np.nan                              # the right one has no data: geometry decides
+    c = detect_contacts(h, speed, ankle)
     assert not c[:, 0].any() and c[:, 1].all()
     assert detect_contacts(h, speed).all()
+
+
+def test_the_ankle_acceleration_from_a_shin_imu_is_still_when_the_shin_pivots_about_it():
+    """A shin turning about a planted ankle accelerates its IMU by metres per second squared;
+    the ankle the IMU's bone carries stays still. A shin moved bodily carries its ankle along."""
+    from core.acceleration import padded_second_difference, span_frames
+    from core.grounding import ankle_acceleration
+    from core.rotations import axis_angle_to_matrix
+    fps, F = 30.0, 60
+    t = np.arange(F) / fps
+    ankle_from_site = np.array([0.0, -0.25, 0.0])                  # bone frame: the ankle below the sensor
+    R = axis_angle_to_matrix(np.stack([0.5 * np.sin(2 * np.pi * 1.5 * t), 0 * t, 0 * t], 1))
+    site = -(R @ ankle_from_site)                                   # the ankle held at the origin
+    site_acc = padded_second_difference(site, fps, span_frames(fps))
+    inner = slice(span_frames(fps), F - span_frames(fps))
+    assert np.linalg.norm(site_acc[inner], axis=1).max() > 3.0
+    still = ankle_acceleration(site_acc, R, ankle_from_site, fps)
+    assert np.linalg.norm(still[inner], axis=1).max() < 1e-9
+    shift = np.stack([0.1 * np.sin(2 * np.pi * t), 0 * t, 0 * t], 1)   # the whole shin slides
+    moved = ankle_acceleration(padded_second_difference(site + shift, fps, span_frames(fps)), R, ankle_from_site, fps)
+    np.testing.assert_allclose(moved[inner], padded_second_difference(shift, fps, span_frames(fps))[inner], atol=1e-9)
