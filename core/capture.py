@@ -249,10 +249,13 @@ def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") 
                         inputs.keypoints.marker_set)
 
 
-def ground_of(joints: np.ndarray, inputs: TakeInputs) -> Ground:
+def ground_of(joints: np.ndarray, inputs: TakeInputs, sites=None) -> Ground:
     """core.grounding.find_ground for a take's camera-frame joints: up from its calibration,
-    the ankles' stillness from the lower-leg IMUs as a contact cue."""
+    the ankles' stillness from the lower-leg IMUs as a contact cue (only those among `sites`
+    when given: an evaluation that leaves an IMU out leaves its cue out too)."""
     body, calibration, ankle = inputs.body, inputs.calibration, inputs.ankle_acceleration
+    if ankle is not None and sites is not None:
+        ankle = np.where([s in sites for s in ("left_lower_leg", "right_lower_leg")], ankle, np.nan)
     return find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None),
                        calibration.pitch_deg, calibration.roll_deg, None if ankle is None else ankle[:len(joints)])
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from core.camera import Intrinsics, canonicalize, level_camera
-from core.capture import network_root, refine_motion
+from core.capture import ground_of, network_root, refine_motion
 from core.features import assemble
 from core.imu_sites import SITE_NAMES, subset
 from core.kinematics import forward_kinematics
@@ -100,8 +100,14 @@ def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
         cfg = replace(cfg, w_acc=0.0, w_ori=0.0)
     if row.network is None:                           # no network joints or accelerations to lean on
         cfg = replace(cfg, w_3d=0.0, gamma_network=0.0)
+    # As the capture refines (core.capture.run_refiner): offline, the feet held where the
+    # network's motion has them planted, found with the row's own IMUs.
+    # (The optimisation-only row has no network motion to find them on.)
+    found = mode == "offline" and "ground" in inputs and row.network is not None
+    ground = inputs["ground"](out.fk_joints + root[:, None], sites) if found else None
     local, root = refine_motion(out, root, inputs["canonical"], inputs["confidence"], inputs["ori"][:, idx],
-                                inputs["acc"][:, idx], inputs["observed"][:, idx], sites, body, cfg, mode)
+                                inputs["acc"][:, idx], inputs["observed"][:, idx], sites, body, cfg, mode,
+                                ground=ground)
     return forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
 
 
@@ -156,7 +162,7 @@ def source_of(inputs, take_dir: Path) -> dict:
     return {"canonical": inputs.canonical, "confidence": inputs.confidence, "ori": inputs.orientations,
             "acc": inputs.accelerations, "observed": inputs.imu.observed, "sites": inputs.sites, "body": inputs.body,
             "fps": inputs.fps, "gt": gt.joints, "x_for": x_for, "first": int(gt.meta.get("first_clip_frame", 0)),
-            "workers": 2}
+            "workers": 2, "ground": lambda joints, sites: ground_of(joints, inputs, sites)}
 
 
 def _weighted_mean(values, weights) -> float:
