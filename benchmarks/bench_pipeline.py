@@ -1,12 +1,14 @@
 """Speed of the capture stages after detection: network and refiner, streaming and offline.
 
-    .venv/bin/python benchmarks/bench_pipeline.py [--frames 300] [--offline-frames 3600] [--weights NET.npz]
+    .venv/bin/python benchmarks/bench_pipeline.py [--frames 300] [--offline-frames 3600] [--weights NET.npz] [--fps 60]
 
 Builds a synthetic sequence (a dancing template in front of a camera, with
 4 IMUs), runs the shipped network and the refiner through core.capture's
 stages (run_network, solve_pelvis, run_refiner), and prints ms/frame for
 each stage in streaming mode on one CPU thread, and seconds for an offline
-capture. Detection (MediaPipe) is timed by bench_detector.py.
+capture. Detection (MediaPipe) is timed by bench_detector.py. Streaming solves the frames of
+1/15 s side by side (core.refiner), so the per-frame cost depends on the frame rate: --fps 30
+(a 30 fps video's keypoints) gives batches of 2 instead of 4.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ sys.path[:0] = [str(REPO), str(REPO / "tests")]
 
 import numpy as np
 
+from core.acceleration import span_frames
 from core.calibration import Calibration
 from core.camera import Intrinsics
 from core.capture import TakeInputs, network_accelerations, run_network, run_refiner, solve_pelvis
@@ -36,8 +39,8 @@ from core.rotations import axis_angle_to_matrix, matrix_to_quat
 from core.template import load_template
 
 
-def sequence(frames: int, template):
-    t = np.arange(frames) / 60.0
+def sequence(frames: int, template, fps: float = 60.0):
+    t = np.arange(frames) / fps
     aa = np.zeros((frames, 24, 3))
     aa[:, 16, 2] = -0.6 + 0.6 * np.sin(3 * t)
     aa[:, 19, 1] = 0.8 + 0.5 * np.sin(2 * t)
@@ -57,19 +60,21 @@ def main(argv=None) -> int:
     ap.add_argument("--solver", choices=("lm", "scipy"), default="lm")
     ap.add_argument("--workers", type=int, default=2, help="offline: processes (windows of the sequence)")
     ap.add_argument("--weights", type=Path, default=NETWORK_PATH, help="the network (default: the shipped one)")
+    ap.add_argument("--fps", type=float, default=60.0, help="frame rate of the keypoints and IMU frames")
     args = ap.parse_args(argv)
     template = load_template()
     net = HybridCapNetwork(args.weights)
     obs_sites, all_sites = template.imu_sites(subset(4)), template.imu_sites(SITE_NAMES)
-    config = RefinerConfig(fps=60.0, solver=args.solver, workers=args.workers)
+    fps = args.fps
+    config = RefinerConfig(fps=fps, solver=args.solver, workers=args.workers)
 
     def inputs_for(frames: int) -> TakeInputs:
         """The sequence as capture's first stage would hand it on: keypoints on the Z=1 plane
         (unit intrinsics), IMUs calibrated to the camera frame (identity calibration)."""
-        _, _, G, J = sequence(frames, template)
+        _, _, G, J = sequence(frames, template, fps)
         P = template.marker_set("blazepose33").positions(G, J)
-        kp = Keypoints("blazepose33", P[..., :2] / P[..., 2:], np.ones(P.shape[:2]), 2, 2, 60.0, "synthetic")
-        acc = network_accelerations(G, J, all_sites, 60.0, 4)[:, [SITE_NAMES.index(s) for s in obs_sites.names]]
+        kp = Keypoints("blazepose33", P[..., :2] / P[..., 2:], np.ones(P.shape[:2]), 2, 2, fps, "synthetic")
+        acc = network_accelerations(G, J, all_sites, fps, span_frames(fps))[:, [SITE_NAMES.index(s) for s in obs_sites.names]]
         imu = FrameImu(obs_sites.names, matrix_to_quat(G[:, obs_sites.bones]), acc, np.ones((frames, 4), bool))
         calib = Calibration(np.eye(3), {s: np.eye(3) for s in obs_sites.names})
         return TakeInputs(kp, Intrinsics(1.0, 1.0, 0.0, 0.0, 2, 2), calib, imu, template)
@@ -85,7 +90,7 @@ def main(argv=None) -> int:
         return t_net, time.perf_counter() - t1
 
     t_net, t_ref = run(args.frames, True)
-    print(f"solver {args.solver}; streaming, {args.frames} frames, 1 thread: network {1000 * t_net / args.frames:.2f} ms/frame, "
+    print(f"solver {args.solver}; {fps:g} fps; streaming, {args.frames} frames, 1 thread: network {1000 * t_net / args.frames:.2f} ms/frame, "
           f"refiner {1000 * t_ref / args.frames:.2f} ms/frame, total {1000 * (t_net + t_ref) / args.frames:.2f} ms/frame "
           f"({args.frames / (t_net + t_ref):.0f} fps)")
     if args.offline_frames:
