@@ -579,6 +579,8 @@ class Refiner:
         acceleration at t-n), so the n frames t..t+n-1 depend on none of each other and are
         solved side by side: the same solution as one frame at a time, which a live feed
         would have n-1 frames (50 ms at 60 fps) later."""
+        if not len(observations):
+            return np.empty((0, NUM_JOINTS, 3, 3)), np.empty((0, 3))
         with one_blas_thread():
             return self._run_streaming(init_local, init_root, Observations.stack(observations), progress)
 
@@ -623,6 +625,8 @@ class Refiner:
                 "fork" in multiprocessing.get_all_start_methods():
             return self._run_offline_windows(init_local, init_root, observations, progress)
         self.windows_solved = 1
+        if not F:
+            return np.empty((0, NUM_JOINTS, 3, 3)), np.empty((0, 3))
         with one_blas_thread():
             return self._run_offline(init_local, init_root, Observations.stack(observations), progress)
 

@@ -262,3 +262,12 @@ def test_an_offline_start_streamed_in_segments_is_as_accurate_as_one_stream(temp
     assert np.abs(pieces[1] - one[1]).max() > 1e-6                            # the pieces really ran
     assert abs(e_pieces - e_one) < 1.0, (e_one, e_pieces)                     # mm
     assert e_pieces < 0.8 * _evaluate(s, s["noisy"], s["root_n"])[0]
+
+
+@pytest.mark.parametrize("frames", [0, 1, 2])
+def test_sequences_too_short_for_an_acceleration_window_are_refined(template, frames):
+    s = _scene(template, frames=3)
+    for run in (s["refiner"].run_streaming, s["refiner"].run_offline):
+        local, root = run(s["noisy"][:frames], s["root_n"][:frames], s["obs"][:frames])
+        assert local.shape == (frames, 24, 3, 3) and root.shape == (frames, 3)
+        assert np.isfinite(local).all() and np.isfinite(root).all()
