@@ -40,6 +40,20 @@ from .template import load_template
 NETWORK_MARKER_SET = "blazepose33"      # the layout of the shipped network (HybridCapNetwork.marker_set)
 
 
+def _difference_seen(observed: np.ndarray, n: int) -> np.ndarray:
+    """(F,) bool: frames whose padded second difference over +-n (core.acceleration) reads only
+    observed frames: t-n, t and t+n, and at either end the nearest full estimate's (the first n
+    frames repeat frame n's, the last n frame F-1-n's); all False where the take is too short to tell."""
+    F = len(observed)
+    if F <= 2 * n:
+        return np.zeros(F, bool)
+    seen = observed.copy()
+    seen[n:] &= observed[:-n]
+    seen[:-n] &= observed[n:]
+    seen[:n], seen[F - n:] = seen[n], seen[F - 1 - n]
+    return seen
+
+
 @dataclass
 class TakeInputs:
     """Everything the network and the refiner read from a take, on the video's frames."""
@@ -102,11 +116,7 @@ class TakeInputs:
             bone, offset = sensor.bones[0], sensor.offsets[0]
             acc = ankle_acceleration(self.accelerations[:, i], self.orientations[:, i],
                                      rest[JOINT_INDEX[ankle]] - rest[bone] - offset, self.fps)
-            seen = self.imu.observed[:, i].copy()
-            for shift in range(1, n + 1):          # the second difference reaches n frames each way
-                seen[shift:] &= self.imu.observed[:-shift, i]
-                seen[:-shift] &= self.imu.observed[shift:, i]
-            out[:, k] = np.where(seen, np.linalg.norm(acc, axis=1), np.nan)
+            out[:, k] = np.where(_difference_seen(self.imu.observed[:, i], n), np.linalg.norm(acc, axis=1), np.nan)
         return out
 
     def features(self, sites=None) -> np.ndarray:

@@ -236,8 +236,8 @@ class HybridCapNetwork:
         from call to call (the same numbers as run). A live feed that hands over n frames at a
         time waits n - 1 frames for the first of them and spends fewer numpy calls per frame:
         the shipped ensemble 1.6-2.4 ms/frame at 4 frames a call against 3.0-3.8 at one."""
-        state, parts = None, []
-        for t in range(0, len(x), max(1, int(frames_per_call))):
-            out, state = self.run(x[t:t + frames_per_call], rest_joints, state)
+        state, parts, step = None, [], max(1, int(frames_per_call))
+        for t in range(0, len(x), step):
+            out, state = self.run(x[t:t + step], rest_joints, state)
             parts.append(out)
         return NetworkOutput.concatenate(parts)

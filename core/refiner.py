@@ -439,7 +439,7 @@ def one_blas_thread():
 # about 0.4 MB a frame).
 SWEEP_BATCH = 128
 # Offline, the streaming pass that starts the sweeps runs in pieces of about this many frames side
-# by side (each from its own start); the sweeps then join them.
+# by side (each from its own start; at most SWEEP_BATCH // n pieces); the sweeps then join them.
 OFFLINE_SEGMENT_FRAMES = 240
 
 
@@ -524,9 +524,11 @@ class Refiner:
             at = np.clip(centre, 0, F - 1)
             rest = sum(w * sites[np.clip(centre + d, 0, F - 1)] for d, w in ((-n, 1.0), (0, -2.0), (n, 1.0)) if d != -c)
             coef.append(np.full(len(frames), -2.0 if c == 0 else 1.0))
-            other.append(rest * exists[:, None, None])
-            target.append(obs.site_acc[at])
-            trust.append(obs.site_trust[at] * exists[:, None])
+            # A window that does not exist reads nothing (np.where, not a product: its clipped
+            # frames may hold anything, NaN included).
+            other.append(np.where(exists[:, None, None], rest, 0.0))
+            target.append(np.where(exists[:, None, None], obs.site_acc[at], 0.0))
+            trust.append(np.where(exists[:, None], obs.site_trust[at], 0.0))
         return AccelerationTerm(self.cfg, n, np.stack(coef, 1), np.stack(other, 1), np.stack(target, 1),
                                 np.stack(trust, 1))
 
@@ -660,8 +662,9 @@ class Refiner:
         F, n = len(obs.joints), self.span
         total = F * (1 + self.cfg.sweeps)
         # Start from the streaming solution; then sweep with both neighbours known.
-        s_local, s_root = self._run_streaming(init_local, init_root, obs, progress, total,
-                                              segments=max(1, F // OFFLINE_SEGMENT_FRAMES))
+        # At most SWEEP_BATCH frames side by side (memory), however long the take.
+        segments = max(1, min(F // OFFLINE_SEGMENT_FRAMES, SWEEP_BATCH // n))
+        s_local, s_root = self._run_streaming(init_local, init_root, obs, progress, total, segments)
         roots = init_local[:, 0]
         params = self.initial_params(s_local, s_root)
         # The root's turn relative to the network's, as in streaming.

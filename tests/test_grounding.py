@@ -116,3 +116,18 @@ def test_the_ankle_acceleration_from_a_shin_imu_is_still_when_the_shin_pivots_ab
     shift = np.stack([0.1 * np.sin(2 * np.pi * t), 0 * t, 0 * t], 1)   # the whole shin slides
     moved = ankle_acceleration(padded_second_difference(site + shift, fps, span_frames(fps)), R, ankle_from_site, fps)
     np.testing.assert_allclose(moved[inner], padded_second_difference(shift, fps, span_frames(fps))[inner], atol=1e-9)
+
+
+def test_the_ankle_cue_is_masked_exactly_where_its_difference_reads_an_unobserved_frame():
+    """The mask is the set of frames whose padded second difference is finite when the
+    unobserved frames are NaN: one dropout masks t-n, t and t+n, a dropout near the start also
+    the first n frames (they repeat frame n's estimate)."""
+    from core.acceleration import padded_second_difference
+    from core.capture import _difference_seen
+    rng = np.random.default_rng(0)
+    for F, n in ((40, 4), (41, 2), (9, 4), (12, 1)):
+        for _ in range(20):
+            observed = rng.random(F) > 0.08
+            x = np.where(observed, rng.normal(size=F), np.nan)
+            expected = np.isfinite(padded_second_difference(x, 30.0, n)) if F > 2 * n else np.zeros(F, bool)
+            np.testing.assert_array_equal(_difference_seen(observed, n), expected, err_msg=f"F={F} n={n}")

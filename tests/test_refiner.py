@@ -271,3 +271,18 @@ def test_sequences_too_short_for_an_acceleration_window_are_refined(template, fr
         local, root = run(s["noisy"][:frames], s["root_n"][:frames], s["obs"][:frames])
         assert local.shape == (frames, 24, 3, 3) and root.shape == (frames, 3)
         assert np.isfinite(local).all() and np.isfinite(root).all()
+
+
+def test_an_acceleration_nobody_trusts_changes_nothing_even_when_it_is_not_a_number(template):
+    """A window that does not exist, or a site with trust 0, reads nothing: a NaN there leaves
+    the solution as a zero would."""
+    from dataclasses import replace
+    s = _scene(template, frames=20, seed=4)
+    for run in (s["refiner"].run_streaming, s["refiner"].run_offline):
+        zero, nan = list(s["obs"]), list(s["obs"])
+        trust = np.zeros_like(s["obs"][0].site_trust)
+        zero[0] = replace(s["obs"][0], site_acc=np.zeros_like(s["obs"][0].site_acc), site_trust=trust)
+        nan[0] = replace(s["obs"][0], site_acc=np.full_like(s["obs"][0].site_acc, np.nan), site_trust=trust)
+        a, b = run(s["noisy"], s["root_n"], zero), run(s["noisy"], s["root_n"], nan)
+        np.testing.assert_allclose(b[0], a[0], atol=1e-12)
+        np.testing.assert_allclose(b[1], a[1], atol=1e-12)

@@ -102,9 +102,11 @@ def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
         cfg = replace(cfg, w_3d=0.0, gamma_network=0.0)
     # As the capture refines (core.capture.run_refiner): offline, the feet held where the
     # network's motion has them planted, found with the row's own IMUs.
-    # (The optimisation-only row has no network motion to find them on.)
+    # (The optimisation-only row has no network motion to find them on; the row without inertial
+    # terms finds them without the shin IMUs' cue.)
     found = mode == "offline" and "ground" in inputs and row.network is not None
-    ground = inputs["ground"](out.fk_joints + root[:, None], sites) if found else None
+    cue_sites = () if row.refine == "no_inertial" else sites
+    ground = inputs["ground"](out.fk_joints + root[:, None], cue_sites) if found else None
     local, root = refine_motion(out, root, inputs["canonical"], inputs["confidence"], inputs["ori"][:, idx],
                                 inputs["acc"][:, idx], inputs["observed"][:, idx], sites, body, cfg, mode,
                                 ground=ground)
