@@ -54,3 +54,39 @@ def test_every_take_and_every_condition_is_reported(tmp_path):
     text = "\n".join(eval_tables.per_take_markdown(takes, per))
     assert "| c | pitch, held_poses | 90.0 / 60.0 |" in text and "| a | none | 50.0 / 40.0 |" in text
     assert "| pitch | 2 | 80.0 |" in text and "| held_poses | 1 | 90.0 |" in text and "| none | 1 | 50.0 |" in text
+
+
+def test_the_evaluation_refines_offline_with_the_contact_term_as_the_capture_does(template, monkeypatch):
+    """run_row hands the refiner the ground found on the network's motion (offline; with the row's
+    own IMUs as the cue, none for the row without inertial terms), and none when streaming or when
+    there is no network motion to find it on."""
+    from core.imu_sites import subset
+    frames, sites = 12, tuple(subset("4"))
+    out = eval_tables.tpose_output(frames, template.rest_joints)
+
+    class Net:
+        num_imus = 4
+
+        def run(self, x, rest):
+            return out, None
+
+    got = []
+
+    def refine(out_, root, *args, ground=None, **kwargs):
+        got.append(ground)
+        return out_.local, root
+
+    monkeypatch.setattr(eval_tables, "refine_motion", refine)
+    monkeypatch.setattr(eval_tables, "network_root", lambda *a, **k: np.zeros((frames, 3)))
+    inputs = {"canonical": np.zeros((frames, 33, 2)), "confidence": np.ones((frames, 33)),
+              "ori": np.tile(np.eye(3), (frames, 4, 1, 1)), "acc": np.zeros((frames, 4, 3)),
+              "observed": np.ones((frames, 4), bool), "sites": sites, "body": template, "fps": 30.0,
+              "ground": lambda joints, cue: ("ground", len(joints), tuple(cue))}
+    rows = {r.label: r for r in eval_tables.ROWS}
+    nets = {"ours": Net()}
+    x_for = lambda n: None
+    eval_tables.run_row(rows["HybridCap (network + optimisation)"], nets, x_for, inputs, "offline")
+    eval_tables.run_row(rows["w/o inertial terms (E_acc, E_ori off)"], nets, x_for, inputs, "offline")
+    eval_tables.run_row(rows["HybridCap (network + optimisation)"], nets, x_for, inputs, "streaming")
+    eval_tables.run_row(rows["w/o inference module (optimisation only)"], nets, x_for, inputs, "offline")
+    assert got == [("ground", frames, sites), ("ground", frames, ()), None, None]
