@@ -40,18 +40,17 @@ from .template import load_template
 NETWORK_MARKER_SET = "blazepose33"      # the layout of the shipped network (HybridCapNetwork.marker_set)
 
 
+# The lower-leg IMU sites and the ankles they carry, in core.grounding's foot order (left, right).
+LOWER_LEGS = (("left_lower_leg", "left_ankle"), ("right_lower_leg", "right_ankle"))
+
+
 def _difference_seen(observed: np.ndarray, n: int) -> np.ndarray:
     """(F,) bool: frames whose padded second difference over +-n (core.acceleration) reads only
-    observed frames: t-n, t and t+n, and at either end the nearest full estimate's (the first n
-    frames repeat frame n's, the last n frame F-1-n's); all False where the take is too short to tell."""
-    F = len(observed)
-    if F <= 2 * n:
-        return np.zeros(F, bool)
-    seen = observed.copy()
-    seen[n:] &= observed[:-n]
-    seen[:-n] &= observed[n:]
-    seen[:n], seen[F - n:] = seen[n], seen[F - 1 - n]
-    return seen
+    observed frames (that difference run on NaN-marked gaps, so its padding rule is the one
+    used); all False where the take is too short to tell."""
+    if len(observed) <= 2 * n:
+        return np.zeros(len(observed), bool)
+    return np.isfinite(padded_second_difference(np.where(observed, 0.0, np.nan), 1.0, n))
 
 
 @dataclass
@@ -102,13 +101,12 @@ class TakeInputs:
         (core.grounding.ankle_acceleration; NaN where the IMU, or a frame its second
         difference needs, is unobserved), or None when the take has no IMU on a lower leg
         (core.grounding's contact cue)."""
-        legs = (("left_lower_leg", "left_ankle"), ("right_lower_leg", "right_ankle"))
-        if not any(site in self.sites for site, _ in legs):
+        if not any(site in self.sites for site, _ in LOWER_LEGS):
             return None
         n = span_frames(self.fps)
         out = np.full((self.frames, 2), np.nan)
         rest = self.body.rest_joints
-        for k, (site, ankle) in enumerate(legs):
+        for k, (site, ankle) in enumerate(LOWER_LEGS):
             if site not in self.sites:
                 continue
             i = self.sites.index(site)
@@ -265,7 +263,7 @@ def ground_of(joints: np.ndarray, inputs: TakeInputs, sites=None) -> Ground:
     when given: an evaluation that leaves an IMU out leaves its cue out too)."""
     body, calibration, ankle = inputs.body, inputs.calibration, inputs.ankle_acceleration
     if ankle is not None and sites is not None:
-        ankle = np.where([s in sites for s in ("left_lower_leg", "right_lower_leg")], ankle, np.nan)
+        ankle = np.where([site in sites for site, _ in LOWER_LEGS], ankle, np.nan)
     return find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None),
                        calibration.pitch_deg, calibration.roll_deg, None if ankle is None else ankle[:len(joints)])
 

@@ -153,7 +153,7 @@ class _InputStage:
         if frame not in KEYPOINT_FRAMES:
             raise InputError(f"network keypoint_frame {frame!r} is not one of {', '.join(KEYPOINT_FRAMES)}",
                              path=str(path))
-        self.torso = torso_keypoints(config.get("marker_set", "blazepose33")) if frame == "torso" else None
+        self.torso = torso_keypoints(config["marker_set"]) if frame == "torso" else None
         self.layout = layout
 
     def __call__(self, x: np.ndarray) -> np.ndarray:

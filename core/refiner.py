@@ -110,6 +110,7 @@ ANGLE_ANCESTORS = ANCESTORS[:, OWNER]              # (24, 72): the angles that m
 
 # Axis index (0 x, 1 y, 2 z) of each joint's first, second and third Euler rotation.
 ORDER_AXES = np.array([[_AXIS[c] for c in (ROOT_ORDER if j == 0 else EULER_ORDER[j])] for j in range(NUM_JOINTS)])
+_UNIT = np.eye(3)
 
 
 class Pose:
@@ -127,7 +128,8 @@ class Pose:
         angles[:, 0] = params[:, ROOT_ANGLES]
         self.trans = params[:, ROOT_TRANSLATION]
         # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
-        R = axis_rotations(_order_axes_batch(B), np.take_along_axis(angles, ORDER_AXES[None], axis=2))  # (B, 24, 3, 3, 3)
+        R = axis_rotations(np.broadcast_to(ORDER_AXES, angles.shape),
+                           np.take_along_axis(angles, ORDER_AXES[None], axis=2))          # (B, 24, 3, 3, 3)
         self._R3, self._R32 = R[:, :, 2], R[:, :, 2] @ R[:, :, 1]
         local = self._R32 @ R[:, :, 0]
         local[:, 0] = root_init @ local[:, 0]
@@ -194,13 +196,6 @@ class Pose:
         jac = np.zeros(d.shape[:2] + (3, 3, NP))
         jac[..., :ROOT_TRANSLATION.start] = np.moveaxis(d, 2, -1)      # translation turns no bone
         return jac
-
-
-_UNIT = np.eye(3)
-
-
-def _order_axes_batch(B: int) -> np.ndarray:
-    return np.broadcast_to(ORDER_AXES, (B,) + ORDER_AXES.shape)
 
 
 @dataclass
@@ -599,8 +594,6 @@ class Refiner:
         done = 0
         for k in range(0, int(np.diff(edges).max(initial=0)), n):
             frames = np.concatenate([np.arange(a + k, min(a + k + n, b)) for a, b in pairwise(edges)])
-            if not len(frames):
-                continue
             _, pose = self._solve(params0[frames], init_local[frames, 0], obs.take(frames),
                                   self._acc_windows(frames, sites, obs, (-n,), first[frames]))
             local[frames], root[frames], sites[frames] = pose.local, pose.J[:, 0], self._site_positions(pose)
