@@ -234,8 +234,8 @@ class HybridCapNetwork:
     def run_streaming(self, x: np.ndarray, rest_joints: np.ndarray, frames_per_call: int = 1) -> NetworkOutput:
         """As a live capture would: frames_per_call frames at a time, the recurrent state carried
         from call to call (the same numbers as run). A live feed that hands over n frames at a
-        time waits n - 1 frames for the first of them and spends fewer numpy calls per frame:
-        the shipped ensemble 1.6-2.4 ms/frame at 4 frames a call against 3.0-3.8 at one."""
+        time waits n - 1 frames for the first of them and spends fewer numpy calls per frame
+        (the README's speed table: about half the cost at 4 frames a call)."""
         state, parts, step = None, [], max(1, int(frames_per_call))
         for t in range(0, len(x), step):
             out, state = self.run(x[t:t + step], rest_joints, state)
