@@ -96,6 +96,16 @@ def decanonicalize(points_z1: np.ndarray, intr: Intrinsics) -> np.ndarray:
     return np.stack([p[..., 0] * intr.fx + intr.cx, p[..., 1] * intr.fy + intr.cy], -1)
 
 
+def turned_view(points_z1: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Z=1-plane points (..., 2) of a camera -> where the same rays meet the Z=1 plane of a
+    camera at the same centre turned by R (R takes the turned camera's axes to this one's:
+    a point p here is R^T p there). Exact, whatever the depth (a pure rotation of a camera
+    maps its image by a homography); for turns that keep the rays in front of both cameras."""
+    p = np.asarray(points_z1, dtype=np.float64)
+    ray = np.concatenate([p, np.ones(p.shape[:-1] + (1,))], -1) @ R            # rows: R^T [x, y, 1]
+    return ray[..., :2] / ray[..., 2:]
+
+
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 1.0, 0.0)) -> Extrinsics:
     """A camera at `eye` looking at `target` in a Y-up world, image y pointing down."""
     eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))

@@ -7,25 +7,34 @@
 
 capture() runs them in order; the evaluation tables, the benchmarks and the Blender
 operators call the same stages. The Motion is in the camera frame.
+
+The stages see the camera levelled (TakeInputs.view): keypoint rays, IMU orientations and
+accelerations turned by the calibration's pitch and roll into a camera at the same centre
+that looks level, and the motion turned back (TakeInputs.camera_motion). The network reads
+everything in the camera's frame, so it cannot tell a torso tilted towards the camera from
+a camera tilted towards the torso; given a tilted camera it leaned the captured torso with
+the camera's pitch (neck +65 mm off on a camera looking down 12 degrees, -102 on one
+looking up 10). The tilt is what the calibration knows from gravity, so the network and
+the refiner work where it is zero.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 
 from .acceleration import padded_second_difference, span_frames
-from .calibration import Calibration, load_calibration
-from .camera import Intrinsics
+from .calibration import Calibration, camera_from_world_tilt, camera_up, load_calibration, tilt_from_up
+from .camera import Intrinsics, turned_view
 from .errors import InputError
 from .features import assemble
 from .grounding import Ground, ankle_acceleration, contact_targets, find_ground, sole_clearance
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
-from .kinematics import attached_points
+from .kinematics import attached_points, forward_kinematics
 from .markers import MARKER_SETS
 from .motion import Motion
 from .network import NETWORK_PATH, HybridCapNetwork, NetworkOutput
@@ -62,6 +71,7 @@ class TakeInputs:
     imu: FrameImu                       # the take's IMU sites, resampled onto the frames
     body: object                        # core.template.Template (or a rigged scan's)
     notes: list[str] = field(default_factory=list)
+    level: bool = True                  # the stages see the camera levelled by its calibrated tilt (view)
 
     @property
     def fps(self) -> float:
@@ -72,9 +82,17 @@ class TakeInputs:
         return len(self.keypoints)
 
     @cached_property
+    def view(self) -> np.ndarray:
+        """(3, 3) the stages' frame -> the camera's: the camera levelled by the calibration's
+        pitch and roll (core.calibration.camera_from_world_tilt); the identity for a level
+        camera or with level False. The stages' inputs below are in the stages' frame."""
+        c = self.calibration
+        return camera_from_world_tilt(c.pitch_deg, c.roll_deg) if self.level else np.eye(3)
+
+    @cached_property
     def canonical(self) -> np.ndarray:
-        """(F, M, 2) keypoints on the Z=1 plane."""
-        return self.keypoints.canonical(self.intrinsics)
+        """(F, M, 2) keypoints on the Z=1 plane of the stages' (levelled) camera."""
+        return turned_view(self.keypoints.canonical(self.intrinsics), self.view)
 
     @property
     def confidence(self) -> np.ndarray:
@@ -86,14 +104,15 @@ class TakeInputs:
 
     @cached_property
     def orientations(self) -> np.ndarray:
-        """(F, N, 3, 3) calibrated bone orientations in the camera frame (zero where unobserved)."""
-        ori = self.calibration.bone_orientations(self.imu.sites, self.imu.quats)
+        """(F, N, 3, 3) calibrated bone orientations in the stages' frame (zero where unobserved)."""
+        ori = self.view.T @ self.calibration.bone_orientations(self.imu.sites, self.imu.quats)
         return np.where(self.imu.observed[..., None, None], ori, 0.0)
 
     @cached_property
     def accelerations(self) -> np.ndarray:
-        """(F, N, 3) camera-frame accelerations (zero where unobserved)."""
-        return np.where(self.imu.observed[..., None], self.calibration.accelerations(self.imu.acc), 0.0)
+        """(F, N, 3) accelerations in the stages' frame (zero where unobserved)."""
+        acc = self.calibration.accelerations(self.imu.acc) @ self.view             # rows: view^T a
+        return np.where(self.imu.observed[..., None], acc, 0.0)
 
     @cached_property
     def ankle_acceleration(self) -> np.ndarray | None:
@@ -126,6 +145,24 @@ class TakeInputs:
         idx = [self.sites.index(s) for s in sites]
         return assemble(self.canonical, self.confidence, self.orientations[:, idx], self.accelerations[:, idx],
                         self.body.key_bone_lengths)
+
+    @property
+    def stage_tilt(self) -> tuple[float, float]:
+        """(pitch_deg, roll_deg) of the stages' camera: zero when levelled, else the calibration's."""
+        c = self.calibration
+        return tilt_from_up(self.view.T @ camera_up(c.pitch_deg, c.roll_deg))
+
+    def camera_motion(self, local: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Local rotations (F, 24, 3, 3) and pelvis positions (F, 3) in the stages' frame -> the
+        camera's (only the root's rotation and the pelvis turn)."""
+        local = local.copy()
+        local[:, 0] = self.view @ local[:, 0]
+        return local, root @ self.view.T
+
+    def camera_ground(self, ground: Ground) -> Ground:
+        """A Ground found in the stages' frame -> the camera's (up turned; the calibration's tilt)."""
+        c = self.calibration
+        return replace(ground, up=self.view @ ground.up, pitch_deg=c.pitch_deg, roll_deg=c.roll_deg)
 
 
 @dataclass
@@ -258,14 +295,15 @@ def solve_pelvis(out: NetworkOutput, inputs: TakeInputs, mode: str = "offline") 
 
 
 def ground_of(joints: np.ndarray, inputs: TakeInputs, sites=None) -> Ground:
-    """core.grounding.find_ground for a take's camera-frame joints: up from its calibration,
-    the ankles' stillness from the lower-leg IMUs as a contact cue (only those among `sites`
-    when given: an evaluation that leaves an IMU out leaves its cue out too)."""
-    body, calibration, ankle = inputs.body, inputs.calibration, inputs.ankle_acceleration
+    """core.grounding.find_ground for a take's joints in the stages' frame (TakeInputs.view):
+    up from its calibration, the ankles' stillness from the lower-leg IMUs as a contact cue
+    (only those among `sites` when given: an evaluation that leaves an IMU out leaves its cue
+    out too). The Ground is in the stages' frame (TakeInputs.camera_ground: the camera's)."""
+    body, ankle = inputs.body, inputs.ankle_acceleration
     if ankle is not None and sites is not None:
         ankle = np.where([site in sites for site, _ in LOWER_LEGS], ankle, np.nan)
     return find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None),
-                       calibration.pitch_deg, calibration.roll_deg, None if ankle is None else ankle[:len(joints)])
+                       *inputs.stage_tilt, None if ankle is None else ankle[:len(joints)])
 
 
 def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, confidence: np.ndarray,
@@ -336,19 +374,22 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     rest = inputs.body.rest_joints
     root = solve_pelvis(out, inputs, mode)
     local = out.local
-    net_motion = Motion(local, root - rest[0], inputs.fps, rest, "camera", {"stage": "network"})
+    cam_local, cam_root = inputs.camera_motion(local, root)
+    net_motion = Motion(cam_local, cam_root - rest[0], inputs.fps, rest, "camera", {"stage": "network"})
     if refine:
         t2 = time.perf_counter()
         cfg = config or RefinerConfig(fps=inputs.fps, workers=workers)
         local, root = run_refiner(out, root, inputs, cfg, mode, progress)
         seconds["refiner"] = time.perf_counter() - t2
-    motion = Motion(local, root - rest[0], inputs.fps, rest, "camera",
+    stage_joints = forward_kinematics(local, rest - rest[0], root)[1]
+    cam_local, cam_root = inputs.camera_motion(local, root)
+    motion = Motion(cam_local, cam_root - rest[0], inputs.fps, rest, "camera",
                     {"stage": "refined" if refine else "network"})
     imu = inputs.imu
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)
                   if not imu.observed[:, n].all()}
     kp = inputs.keypoints
-    ground = ground_of(motion.joints, inputs)
+    ground = inputs.camera_ground(ground_of(stage_joints, inputs))
     motion.meta.update(ground.meta())
     notes = inputs.notes + [ground.describe()]
     return CaptureResult(motion, net_motion, inputs.frames, np.flatnonzero(~kp.detected).tolist(), unobserved,

@@ -327,18 +327,21 @@ def jump_take(template, offset, fps=30.0, imu_rate=100.0, seconds=6.0, noise=0.0
     return kp, streams
 
 
-def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, scale=1.0, height_m=None):
+def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, scale=1.0, height_m=None,
+                 pitch_deg=0.0):
     """The demo take's dance with the torso held upright (spine, neck, head and the pelvis's
     tilt straightened; the pelvis keeps its heading and path) before a level camera:
     projected keypoints, 4 IMUs at 60 Hz from the same motion, and the true calibration
     written as calibration.json. scale: the performer that many times the template's size
-    (height_m: the height take.json gives, if any). Returns the camera-frame joints per frame
-    (the Motion with return_motion) and the first frame of the dance."""
+    (height_m: the height take.json gives, if any). pitch_deg: the camera instead looks down
+    that much (turned about the performer's mean pelvis, at the same distance; take.json and
+    the calibration give the pitch). Returns the camera-frame joints per frame (the Motion
+    with return_motion) and the first frame of the dance."""
     import json
     from pathlib import Path
 
     from core import camera as cam
-    from core.calibration import Calibration
+    from core.calibration import Calibration, camera_from_world_tilt
     from core.frames import ZUP_TO_YUP
     from core.imu_log import ImuRecording, SensorStream, write_generic_csv
     from core.keypoints import Keypoints
@@ -361,6 +364,11 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
         local[:, JOINT_INDEX[name]] = np.eye(3)
     template = template.scaled(scale) if scale != 1.0 else template
     trans = (gt.trans + gt.rest_joints[0]) * scale - template.rest_joints[0]      # the same image, scaled depth
+    tilt = camera_from_world_tilt(pitch_deg, 0.0)        # level camera axes -> the pitched camera's
+    centre = (trans + template.rest_joints[0]).mean(0)
+    local[:, 0] = tilt @ local[:, 0]
+    pelvis = (trans + template.rest_joints[0] - centre) @ tilt.T + [0.0, 0.0, np.linalg.norm(centre)]
+    trans = pelvis - template.rest_joints[0]
     motion = Motion(local, trans, gt.fps, template.rest_joints, "camera")
     G, J = motion.forward()
     intr = cam.Intrinsics(*(spec["camera"][k] for k in ("fx", "fy", "cx", "cy")), 640, 480)
@@ -372,7 +380,7 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
     sites = template.imu_sites()
     t = np.arange(len(m60)) / 60.0
     acc_cam = np.gradient(np.gradient(sites.positions(Gi, Ji), t, axis=0), t, axis=0)
-    R_i2c = facing @ axis_angle_to_matrix(np.array([0.0, 0.7, 0.0])) @ ZUP_TO_YUP
+    R_i2c = tilt @ facing @ axis_angle_to_matrix(np.array([0.0, 0.7, 0.0])) @ ZUP_TO_YUP
     R_s2b = axis_angle_to_matrix(rng.normal(size=(len(sites), 3)))
     streams = {name: SensorStream(name, t, matrix_to_quat(R_i2c.T @ Gi[:, b] @ R_s2b[k]), acc_cam[:, k] @ R_i2c)
                for k, (name, b) in enumerate(zip(sites.names, sites.bones))}
@@ -380,7 +388,8 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
     (folder / "take.json").write_text(json.dumps({
         "keypoints": "kp.npz", "imu": {"format": "generic_csv", "files": ["imu.csv"]}, "sync": {"offset_s": 0.0},
         "calibration": {"apose_frame": spec["calibration"]["apose_frame"],
-                        "tpose_frame": spec["calibration"]["tpose_frame"], "pitch_deg": 0.0},
+                        "tpose_frame": spec["calibration"]["tpose_frame"], "pitch_deg": pitch_deg},
         "camera": spec["camera"], **({"performer": {"height_m": height_m}} if height_m else {})}, indent=2))
-    Calibration(R_i2c, dict(zip(sites.names, R_s2b))).save(folder / "calibration.json")
+    Calibration(R_i2c, dict(zip(sites.names, R_s2b)), pitch_deg=pitch_deg,
+                tilt_source="given").save(folder / "calibration.json")
     return (motion if return_motion else J), int(gt.meta.get("first_clip_frame", 0))

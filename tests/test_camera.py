@@ -80,3 +80,17 @@ def test_blender_extrinsics_round_trip(rng):
     zup = cam.extrinsics_from_blender(M)
     P = rng.normal(size=(10, 3))
     np.testing.assert_allclose(zup.to_camera(points_yup_to_zup(P)), ext.to_camera(P), atol=1e-12)
+
+
+def test_a_turned_view_sees_the_same_rays_as_a_turned_camera():
+    """turned_view maps one camera's Z=1 points onto those of a camera at the same centre
+    turned by R, exactly, at any depth: the keypoints of a pitched camera become a level one's."""
+    from core.calibration import camera_from_world_tilt
+    rng = np.random.default_rng(3)
+    P = rng.uniform([-1.5, -1.5, 2.0], [1.5, 1.5, 8.0], size=(50, 3))     # in front of the camera
+    R = camera_from_world_tilt(12.0, -4.0)
+    uv = P[:, :2] / P[:, 2:]
+    Pt = P @ R                                                             # rows: R^T p
+    np.testing.assert_allclose(cam.turned_view(uv, R), Pt[:, :2] / Pt[:, 2:], atol=1e-12)
+    np.testing.assert_allclose(cam.turned_view(cam.turned_view(uv, R), R.T), uv, atol=1e-12)
+    np.testing.assert_array_equal(cam.turned_view(uv, np.eye(3)), uv)

@@ -116,6 +116,32 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     assert abs(lean_mm) < 15.0, lean_mm
 
 
+@pytest.mark.parametrize("pitch_deg", [12.0, -10.0])
+def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, pitch_deg):
+    """The upright dance seen by a camera looking down 12 or up 10 degrees (the pitch given):
+    the stages see the camera levelled (core.capture), so the torso is not tilted with the
+    camera. Measured 2026-12-18 (network alone / refined, mm of lean): pitch 12: +79 / +64
+    before the levelled view, -6 / -17 with it; pitch -10: -68 / -75 before, -6 / -13 with it.
+    The refiner's -10 mm or so is there at every pitch (the level test above: -11), so the
+    refined bound is 20 mm here; the captured motion is in the camera frame (its pelvis
+    where the truth's is, within 0.2 m)."""
+    from core.skeleton import JOINT_INDEX
+    from helpers import upright_take
+    truth, first = upright_take(tmp_path / "take", template, pitch_deg=pitch_deg)
+    result = capture(load_take(tmp_path / "take"), mode="offline", workers=2)
+    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
+    q = truth[first:]
+    lean = {}
+    for stage, motion in (("network", result.network_motion), ("refined", result.motion)):
+        p = motion.joints[first:]
+        lean[stage] = 1000 * ((p[:, neck] - p[:, pelvis]) - (q[:, neck] - q[:, pelvis]))[:, 2].mean()
+        assert np.median(np.linalg.norm(p[:, 0] - q[:, 0], axis=-1)) < 0.2, stage
+    assert abs(lean["network"]) < 15.0, lean
+    assert abs(lean["refined"]) < 20.0, lean
+    np.testing.assert_allclose(result.ground.up, [0.0, -np.cos(np.radians(pitch_deg)), -np.sin(np.radians(pitch_deg))],
+                               atol=1e-9)
+
+
 def test_a_tall_performer_is_placed_at_depth_when_take_json_gives_the_height(tmp_path, template):
     """A performer 8 % taller than the template: solved as the template, the pelvis lands
     about 8 % too near; with performer.height_m in take.json, within 2 % of its depth."""

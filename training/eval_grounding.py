@@ -7,7 +7,8 @@ Each take is captured offline twice from the same network output: 'before' solve
 pelvis frame by frame and refines without the contact term, on the old world frame (a
 level camera, the take's lowest foot point on the floor); 'after' is the capture as
 shipped (the pelvis tracked over time, E_contact, the floor from core.grounding with the
-calibration's pitch and roll). Scored against gt.npz / gt.json: MPJPE, PA-MPJPE, PCK@0.2,
+calibration's pitch and roll). Both run the stages in the calibration's levelled camera
+(core.capture.TakeInputs.view) and are scored in the camera's. Scored against gt.npz / gt.json: MPJPE, PA-MPJPE, PCK@0.2,
 root error in the camera frame and in the world frame (the truth's world made the same way
 from its true joints and the render camera's true pitch and roll: the floor its feet stand
 on at 0, the camera above the origin), the root's acceleration error (mean and 99th
@@ -94,11 +95,12 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     markers_rel = body.marker_set(net.marker_set).positions(out.global_rots, out.fk_joints)
     root0 = solve_root(markers_rel, inputs.canonical, inputs.confidence, fallback=out.root)
     local, root = refine_motion(out, root0, *args, replace(cfg, w_contact=0.0), "offline")
+    ground = ground_of(forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1], inputs)
+    local, root = inputs.camera_motion(local, root)     # the stages' levelled camera -> the camera
     J = forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
     m_cam = Motion(local, root - body.rest_joints[0], fps, body.rest_joints, "camera")
     level = standing_camera(m_cam)                      # no ground record: level, lowest foot on the floor
     world = in_world(m_cam, level).joints
-    ground = ground_of(J, inputs)
     sl = slice(first, n)
     rows["before"] = score(J[sl], world[sl], truth[sl], truth_w[sl], fps, clearance, true_contacts[sl],
                            ground.contacts[sl])
@@ -107,7 +109,8 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     ground0 = ground_of(out.fk_joints + root1[:, None], inputs)
     local, root = refine_motion(out, root1, *args, cfg, "offline", ground=ground0)
     J = forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
-    ground = ground_of(J, inputs)
+    ground = inputs.camera_ground(ground_of(J, inputs))
+    J = J @ inputs.view.T                               # the stages' levelled camera -> the camera
     world = ground.extrinsics().to_world(J)
     rows["after"] = score(J[sl], world[sl], truth[sl], truth_w[sl], fps, clearance, true_contacts[sl],
                           ground.contacts[sl])

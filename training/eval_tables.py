@@ -81,8 +81,10 @@ def tpose_output(n_frames: int, rest: np.ndarray) -> NetworkOutput:
 
 
 def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
-    """Camera-frame joints (F, 24, 3) of one row on one sequence or take."""
+    """Camera-frame joints (F, 24, 3) of one row on one sequence or take (a take's stages run in
+    its levelled camera, inputs["view"]: core.capture.TakeInputs.view)."""
     body, fps = inputs["body"], inputs["fps"]
+    to_camera = inputs.get("view", np.eye(3)).T                 # rows: view @ p
     n_frames = len(inputs["canonical"])
     if row.network is None:
         out = tpose_output(n_frames, body.rest_joints)
@@ -91,7 +93,7 @@ def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
         out, _ = net.run(x_for(net.num_imus), body.rest_joints)
     root = network_root(out, inputs["canonical"], inputs["confidence"], body, fps, mode)
     if row.refine is None:
-        return out.fk_joints + root[:, None]
+        return (out.fk_joints + root[:, None]) @ to_camera
     sites = subset(str(nets[row.network].num_imus)) if row.network and nets[row.network].num_imus else ()
     sites = tuple(s for s in sites if s in inputs["sites"])
     idx = [inputs["sites"].index(s) for s in sites]
@@ -110,7 +112,7 @@ def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
     local, root = refine_motion(out, root, inputs["canonical"], inputs["confidence"], inputs["ori"][:, idx],
                                 inputs["acc"][:, idx], inputs["observed"][:, idx], sites, body, cfg, mode,
                                 ground=ground)
-    return forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
+    return forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1] @ to_camera
 
 
 def scores(pred: np.ndarray, gt: np.ndarray, confidence: np.ndarray, fps: float) -> dict:
@@ -164,7 +166,7 @@ def source_of(inputs, take_dir: Path) -> dict:
     return {"canonical": inputs.canonical, "confidence": inputs.confidence, "ori": inputs.orientations,
             "acc": inputs.accelerations, "observed": inputs.imu.observed, "sites": inputs.sites, "body": inputs.body,
             "fps": inputs.fps, "gt": gt.joints, "x_for": x_for, "first": int(gt.meta.get("first_clip_frame", 0)),
-            "workers": 2, "ground": lambda joints, sites: ground_of(joints, inputs, sites)}
+            "workers": 2, "ground": lambda joints, sites: ground_of(joints, inputs, sites), "view": inputs.view}
 
 
 def _weighted_mean(values, weights) -> float:
