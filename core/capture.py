@@ -94,9 +94,10 @@ class TakeInputs:
         """(F, M, 2) keypoints on the Z=1 plane of the stages' (levelled) camera."""
         return turned_view(self.keypoints.canonical(self.intrinsics), self.view)
 
-    @property
+    @cached_property
     def confidence(self) -> np.ndarray:
-        return self.keypoints.confidence
+        """(F, M) the keypoints' confidences, 0 outside the image (core.keypoints.inside_image)."""
+        return np.where(self.keypoints.inside, self.keypoints.confidence, 0.0)
 
     @property
     def sites(self) -> tuple[str, ...]:

@@ -53,6 +53,11 @@ class Keypoints:
         """Keypoints on the Z=1 camera plane (the network's input), (F, M, 2)."""
         return canonicalize(self.pixels, intr)
 
+    @property
+    def inside(self) -> np.ndarray:
+        """(F, M) the points inside the image (inside_image)."""
+        return inside_image(self.pixels, self.width, self.height)
+
     def save(self, path: str | Path, **meta: str) -> Path:
         """Write the file atomically (core.atomic) under exactly the name given; returns it."""
         def write(tmp: Path) -> None:
@@ -63,6 +68,14 @@ class Keypoints:
                                     height=self.height, fps=self.fps, source=self.source,
                                     **{f"meta_{k}": v for k, v in meta.items()})
         return atomic_write(path, write)
+
+
+def inside_image(pixels: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(..., 2) pixels -> (...) whether each lies inside a width x height image. A detector's
+    point outside it is a guess at a limb it does not see; the training keypoints
+    (training.keypoint_noise) give such points confidence 0, and so do the capture's stages."""
+    x, y = pixels[..., 0], pixels[..., 1]
+    return np.isfinite(x) & np.isfinite(y) & (x >= 0) & (x < width) & (y >= 0) & (y < height)
 
 
 def load_keypoints(path: str | Path) -> tuple[Keypoints, dict]:

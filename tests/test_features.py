@@ -62,3 +62,38 @@ def test_centred_keypoints_ignore_where_the_performer_stands(rng):
     np.testing.assert_array_equal(a[:, layout.confidence], x[:, layout.confidence])   # the rest unchanged
     np.testing.assert_array_equal(x[:, layout.keypoints], features.assemble(
         kp, conf, np.zeros((3, N, 3, 3)), np.zeros((3, N, 3)), np.ones(7))[:, layout.keypoints])  # no side effect
+
+
+def test_the_stages_see_the_camera_levelled_and_nothing_outside_the_image(template, rng):
+    """With the calibration's pitch and roll, the stages' inputs are a level camera's at the same
+    centre (keypoint rays, orientations and accelerations turned by view^T); keypoints outside
+    the image count as unseen (confidence 0, as in the training keypoints)."""
+    from core.calibration import camera_from_world_tilt
+    F, M, N = 4, 33, 4
+    intr = cam.Intrinsics(500.0, 500.0, 320.0, 240.0, 640, 480)
+    px = rng.uniform(10, 470, size=(F, M, 2))
+    px[1, 5] = [-3.0, 200.0]                            # left of the image
+    px[2, 7] = [300.0, 480.0]                           # on the bottom edge: outside
+    kp = Keypoints("blazepose33", px, np.full((F, M), 0.9), 640, 480, 30.0)
+    quats = matrix_to_quat(np.broadcast_to(np.eye(3), (F, N, 3, 3)))
+    imu = FrameImu(template.imu_sites().names, quats, rng.normal(size=(F, N, 3)), np.ones((F, N), bool))
+    R_i2c = cam.look_at([1.0, 2.0, 3.0], [0.0, 0.0, 0.0]).R
+    calib = Calibration(R_i2c, {s: np.eye(3) for s in imu.sites}, pitch_deg=10.0, roll_deg=-3.0)
+    tilted = TakeInputs(kp, intr, calib, imu, template, level=False)
+    level = TakeInputs(kp, intr, calib, imu, template)
+    Q = camera_from_world_tilt(10.0, -3.0)
+    np.testing.assert_allclose(level.view, Q, atol=1e-15)
+    np.testing.assert_array_equal(tilted.view, np.eye(3))
+    np.testing.assert_allclose(level.orientations, Q.T @ tilted.orientations, atol=1e-12)
+    np.testing.assert_allclose(level.accelerations, tilted.accelerations @ Q, atol=1e-12)
+    np.testing.assert_allclose(level.canonical, cam.turned_view(tilted.canonical, Q), atol=1e-12)
+    np.testing.assert_allclose(level.stage_tilt, (0.0, 0.0), atol=1e-9)
+    np.testing.assert_allclose(tilted.stage_tilt, (10.0, -3.0), atol=1e-9)
+    assert level.confidence[1, 5] == 0.0 and level.confidence[2, 7] == 0.0
+    assert (level.confidence > 0).sum() == F * M - 2
+    # The motion turned back: a pelvis and root rotation in the stages' frame -> the camera's.
+    local = np.tile(np.eye(3), (F, 24, 1, 1))
+    cam_local, cam_root = level.camera_motion(local, np.tile([0.0, 0.0, 4.0], (F, 1)))
+    np.testing.assert_allclose(cam_root, np.tile(Q @ [0.0, 0.0, 4.0], (F, 1)), atol=1e-12)
+    np.testing.assert_allclose(cam_local[:, 0], np.broadcast_to(Q, (F, 3, 3)), atol=1e-12)
+    np.testing.assert_array_equal(cam_local[:, 1:], local[:, 1:])

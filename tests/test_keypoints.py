@@ -33,3 +33,9 @@ def test_fuzzed_keypoints_file_raises_only_input_error(tmp_path_factory, ops, se
         load_keypoints(folder / "k.npz")
     except InputError as exc:
         assert "k.npz" in str(exc)
+
+
+def test_inside_image_is_the_half_open_pixel_rectangle():
+    from core.keypoints import inside_image
+    px = np.array([[0.0, 0.0], [639.9, 479.9], [640.0, 10.0], [10.0, 480.0], [-0.1, 5.0], [np.nan, 5.0]])
+    np.testing.assert_array_equal(inside_image(px, 640, 480), [True, True, False, False, False, False])

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.keypoints import inside_image
+
 NOISE_MODEL = Path(__file__).resolve().parent / "noise_model.json"
 
 
@@ -73,8 +75,7 @@ def apply_noise(pixels: np.ndarray, hidden: np.ndarray, width: int, height: int,
     swap = _bursts(rng, F, noise.swap_rate, noise.swap_frames)
     out[swap] = out[swap][:, mirror_perm]
     conf[swap] = conf[swap][:, mirror_perm]
-    inside = finite & (out[..., 0] >= 0) & (out[..., 0] < width) & (out[..., 1] >= 0) & (out[..., 1] < height)
-    conf = np.where(inside, np.clip(conf, 0.0, 1.0), 0.0)
+    conf = np.where(finite & inside_image(out, width, height), np.clip(conf, 0.0, 1.0), 0.0)
     miss = _bursts(rng, F, noise.miss_rate, noise.miss_frames)
     conf[miss] = 0.0
     out[conf == 0] = 0.0
