@@ -118,3 +118,30 @@ def test_streaming_holds_one_shard_at_a_time(template, tmp_path, rng):
     tracemalloc.stop()
     assert n == index["sequences"]
     assert peak < 3 * shard_bytes, (peak, shard_bytes, total)
+
+
+def test_a_levelled_view_is_the_level_camera_at_the_same_centre(template, tmp_path, rng):
+    """training.data.view_arrays(level=True): the view as the capture's stages see a take (its
+    camera levelled): targets and IMU inputs turned by the camera's tilt, the level camera's up
+    straight up its image, and the keypoints where the same rays meet its Z=1 plane."""
+    from core.calibration import tilt_from_up
+    from core.camera import turned_view
+    from training.data import level_turn, view_arrays
+    clips = random_clips(template, rng)
+    generate(clips, tmp_path / "d", GenerationConfig(seq_len=60, stride=30, views=3, copies=1, per_shard=4, seed=3,
+                                                     time_scale=(1.0, 1.0)))
+    seq = next(iter_sequences(tmp_path / "d"))
+    for view in range(3):
+        R = seq["cam_R"][view].astype(np.float64)
+        Q = level_turn(R)
+        assert abs(tilt_from_up(R @ [0.0, 1.0, 0.0])[0]) > 0.5          # the camera is pitched
+        np.testing.assert_allclose(tilt_from_up(Q.T @ R @ [0.0, 1.0, 0.0]), (0.0, 0.0), atol=1e-9)
+        a, b = view_arrays(seq, view, 4), view_arrays(seq, view, 4, level=True)
+        np.testing.assert_allclose(b["joints"], a["joints"] @ Q, atol=1e-9)
+        np.testing.assert_allclose(b["root"], a["root"] @ Q, atol=1e-9)
+        np.testing.assert_allclose(b["imu_ori"], Q.T @ a["imu_ori"], atol=1e-9)
+        np.testing.assert_allclose(b["local"][:, 0], Q.T @ a["local"][:, 0], atol=1e-9)
+        M = 33                                                            # the input's keypoints, then confidences
+        seen = a["x"][:, 2 * M:3 * M] > 0
+        turned = turned_view(a["x"][:, :2 * M].reshape(-1, M, 2).astype(np.float64), Q)
+        np.testing.assert_allclose(b["x"][:, :2 * M].reshape(-1, M, 2)[seen], turned[seen], atol=2e-6)

@@ -53,6 +53,8 @@ class TrainConfig:
     # A checkpoint (e.g. training/checkpoints/capture_cameras.pt) whose weights a new run
     # starts from: fine-tuning on new data. Its network shape must match `net`.
     init_from: str = ""
+    # Train on each view levelled (training.data.view_arrays), as the capture's stages see a take.
+    level_view: bool = False
 
     @classmethod
     def load(cls, path) -> "TrainConfig":
@@ -79,7 +81,7 @@ def evaluate(model: HybridCapNet, data_dir, cfg: TrainConfig) -> dict:
     for k, seq in enumerate(iter_sequences(data_dir)):
         if k >= cfg.val_sequences:
             break
-        b = collate([view_arrays(seq, 0, model.cfg.num_imus)])
+        b = collate([view_arrays(seq, 0, model.cfg.num_imus, level=cfg.level_view)])
         out, _ = model(b["x"], b["rest"])
         errs.append(float((out["refined"] - b["joints"]).norm(dim=-1).mean()) * 1000)
         errs_track.append(float((out["joints"] - b["joints"]).norm(dim=-1).mean()) * 1000)
@@ -112,7 +114,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict:
         start_epoch = ckpt["epoch"] + 1
     elif cfg.init_from:
         init = torch.load(cfg.init_from, weights_only=False)
-        if init.get("net") and init["net"] != net_cfg.to_dict():
+        # (a checkpoint older than a NetConfig field has that field's default)
+        if init.get("net") and NetConfig(**init["net"]).to_dict() != net_cfg.to_dict():
             raise ValueError(f"{cfg.init_from}: a network {init['net']}, the config asks for {net_cfg.to_dict()}")
         model.load_state_dict(init["model"])
     if rank == 0:
@@ -136,7 +139,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict:
         limit = cfg.max_steps_per_epoch or steps_total
         bar = tqdm(total=min(limit, steps_total), desc=f"epoch {epoch + 1}/{len(schedule)} {phase}",
                    disable=rank != 0, leave=False)
-        for batch in batches(cfg.train_data, cfg.batch_size, cfg.seq_len, net_cfg.num_imus, rng, rank, world):
+        for batch in batches(cfg.train_data, cfg.batch_size, cfg.seq_len, net_cfg.num_imus, rng, rank, world,
+                             cfg.level_view):
             out_, _ = ddp(batch["x"], batch["rest"])
             loss, logs = phase_loss(phase, out_, batch, sites, markers, cfg.fps)
             opt.zero_grad()
