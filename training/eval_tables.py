@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.camera import Intrinsics, canonicalize, level_camera
+from core.camera import Intrinsics, canonicalize, level_camera, turned_view
 from core.capture import ground_of, network_root, refine_motion
 from core.features import assemble
 from core.imu_sites import SITE_NAMES, subset
@@ -129,23 +129,28 @@ def scores(pred: np.ndarray, gt: np.ndarray, confidence: np.ndarray, fps: float)
 
 
 def synthetic_inputs(seq: dict) -> dict:
-    """One camera's view of a synthetic sequence, as capture would see it."""
+    """One camera's view of a synthetic sequence, as capture would see it: levelled by the
+    camera's true tilt (training.data.level_turn, core.capture.TakeInputs.view), the truth
+    in the camera frame."""
+    from .data import level_turn
     R, t, K = seq["cam_R"][0].astype(np.float64), seq["cam_t"][0].astype(np.float64), seq["cam_K"][0]
     w, h = seq["image_size"][0]
     intr = Intrinsics.from_matrix(K, int(w), int(h))
     kp, conf = seq["kp_pixels"][0].astype(np.float64), seq["kp_conf"][0].astype(np.float64)
-    ori = R @ seq["imu_ori"].astype(np.float64)
-    acc = seq["imu_acc"].astype(np.float64) @ R.T
+    view = level_turn(R)
+    canonical = turned_view(canonicalize(kp, intr), view)
+    ori = view.T @ R @ seq["imu_ori"].astype(np.float64)
+    acc = seq["imu_acc"].astype(np.float64) @ (view.T @ R).T
     joints_c = seq["joints"].astype(np.float64) @ R.T + t
     body = ScaledBody(seq["rest_joints"].astype(np.float64))
 
     def x_for(n: int) -> np.ndarray:
         idx = [SITE_NAMES.index(s) for s in subset(str(n))] if n else []
-        return assemble(canonicalize(kp, intr), conf, ori[:, idx], acc[:, idx], body.key_bone_lengths)
+        return assemble(canonical, conf, ori[:, idx], acc[:, idx], body.key_bone_lengths)
 
-    return {"canonical": canonicalize(kp, intr), "confidence": conf, "ori": ori, "acc": acc,
+    return {"canonical": canonical, "confidence": conf, "ori": ori, "acc": acc,
             "observed": np.ones(ori.shape[:2], bool), "sites": SITE_NAMES, "body": body, "fps": 60.0,
-            "gt": joints_c, "x_for": x_for}
+            "gt": joints_c, "x_for": x_for, "view": view}
 
 
 def take_inputs(take_dir: Path) -> dict:

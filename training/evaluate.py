@@ -1,4 +1,5 @@
-"""Evaluate exported weights on a synthetic split with one camera (view 0) and numpy inference.
+"""Evaluate exported weights on a synthetic split with one camera (view 0) and numpy inference,
+the view levelled as the capture's stages see a take (training.data.view_arrays).
 
     python -m training.evaluate core/data/hybridcap_net.npz --data datasets/synth/test
 """
@@ -23,7 +24,7 @@ def evaluate_weights(weights, data_dir, max_sequences: int = 0, fps: float = 60.
     for k, seq in enumerate(iter_sequences(data_dir)):
         if max_sequences and k >= max_sequences:
             break
-        a = view_arrays(seq, 0, net.num_imus)
+        a = view_arrays(seq, 0, net.num_imus, level=True)
         out, _ = net.run(a["x"], a["rest"])
         rows.append(summary(out.fk_joints, a["joints"], fps) | {
             "tracker_mpjpe_mm": summary(out.tracked_joints, a["joints"], fps)["mpjpe_mm"],
