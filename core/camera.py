@@ -100,10 +100,12 @@ def turned_view(points_z1: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Z=1-plane points (..., 2) of a camera -> where the same rays meet the Z=1 plane of a
     camera at the same centre turned by R (R takes the turned camera's axes to this one's:
     a point p here is R^T p there). Exact, whatever the depth (a pure rotation of a camera
-    maps its image by a homography); for turns that keep the rays in front of both cameras."""
+    maps its image by a homography). A ray the turn puts behind the turned camera, or more
+    than about 84 degrees off its optical axis, has no such point: NaN."""
     p = np.asarray(points_z1, dtype=np.float64)
     ray = np.concatenate([p, np.ones(p.shape[:-1] + (1,))], -1) @ R            # rows: R^T [x, y, 1]
-    return ray[..., :2] / ray[..., 2:]
+    ahead = ray[..., 2:] > 0.1 * np.linalg.norm(ray, axis=-1, keepdims=True)
+    return ray[..., :2] / np.where(ahead, ray[..., 2:], np.nan)
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 1.0, 0.0)) -> Extrinsics:

@@ -90,14 +90,21 @@ class TakeInputs:
         return camera_from_world_tilt(c.pitch_deg, c.roll_deg) if self.level else np.eye(3)
 
     @cached_property
-    def canonical(self) -> np.ndarray:
-        """(F, M, 2) keypoints on the Z=1 plane of the stages' (levelled) camera."""
+    def _turned(self) -> np.ndarray:
         return turned_view(self.keypoints.canonical(self.intrinsics), self.view)
 
     @cached_property
+    def canonical(self) -> np.ndarray:
+        """(F, M, 2) keypoints on the Z=1 plane of the stages' (levelled) camera (0 for a ray the
+        levelling turns away from it: a camera looking almost straight down or up)."""
+        return np.nan_to_num(self._turned)
+
+    @cached_property
     def confidence(self) -> np.ndarray:
-        """(F, M) the keypoints' confidences, 0 outside the image (core.keypoints.inside_image)."""
-        return np.where(self.keypoints.inside, self.keypoints.confidence, 0.0)
+        """(F, M) the keypoints' confidences; 0 outside the image (core.keypoints.inside_image)
+        and where the levelled camera has no point for the ray."""
+        seen = self.keypoints.inside & np.isfinite(self._turned).all(-1)
+        return np.where(seen, self.keypoints.confidence, 0.0)
 
     @property
     def sites(self) -> tuple[str, ...]:

@@ -94,3 +94,12 @@ def test_a_turned_view_sees_the_same_rays_as_a_turned_camera():
     np.testing.assert_allclose(cam.turned_view(uv, R), Pt[:, :2] / Pt[:, 2:], atol=1e-12)
     np.testing.assert_allclose(cam.turned_view(cam.turned_view(uv, R), R.T), uv, atol=1e-12)
     np.testing.assert_array_equal(cam.turned_view(uv, np.eye(3)), uv)
+
+
+def test_a_ray_turned_behind_the_camera_has_no_point():
+    from core.calibration import camera_from_world_tilt
+    uv = np.array([[0.0, -0.5], [0.0, 0.5], [0.0, 0.0]])              # image top, bottom, centre
+    turned = cam.turned_view(uv, camera_from_world_tilt(85.0, 0.0))     # a camera looking almost straight down
+    # Levelled, the image's top looks 58 degrees down, its centre 85 (too near the image plane),
+    # its bottom 112 (behind).
+    assert np.isfinite(turned[0]).all() and np.isnan(turned[1:]).all()

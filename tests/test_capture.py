@@ -105,7 +105,9 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     """The demo take's dance with the torso held upright, exact keypoints and calibration: the
     neck's mean signed error relative to the pelvis along the camera axis within 15 mm.
     Each network leans its own way here (2026-12-18: the camera-plane member -25 mm refined -21,
-    the torso-keypoint member +27 / +3); the shipped ensemble of the two measured 0 / -11."""
+    the torso-keypoint member +27 / +3); the shipped ensemble of the two measured 0 / -11 then,
+    -4 / -15.0 since the contact term and the batched refiner (the refiner's own lean: E_2D and
+    E_ori move it, docs/evaluation_grounding.md), so this bound is met by a hair."""
     from core.skeleton import JOINT_INDEX
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template)
@@ -122,7 +124,7 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     the stages see the camera levelled (core.capture), so the torso is not tilted with the
     camera. Measured 2026-12-18 (network alone / refined, mm of lean): pitch 12: +79 / +64
     before the levelled view, -6 / -17 with it; pitch -10: -68 / -75 before, -6 / -13 with it.
-    The refiner's -10 mm or so is there at every pitch (the level test above: -11), so the
+    The refiner's -10 mm or so is there at every pitch (the level test above: -4 / -15), so the
     refined bound is 20 mm here; the captured motion is in the camera frame (its pelvis
     where the truth's is, within 0.2 m)."""
     from core.skeleton import JOINT_INDEX
