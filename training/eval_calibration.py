@@ -62,8 +62,8 @@ def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only
         exact = Path(tmp) / "exact"
         shutil.copytree(take, exact, ignore=shutil.ignore_patterns("calibration.json", "hybridcap_motion.npz"))
         Calibration(R_true, {s: np.array(R) for s, R in truth["R_s2b"].items()}, offset_s=truth["imu_offset_s"],
-                    apose_frame=truth["apose_frame"], tpose_frame=truth["tpose_frame"], tilt_source="given"
-                    ).save(exact / "calibration.json")
+                    apose_frame=truth["apose_frame"], tpose_frame=truth["tpose_frame"], pitch_deg=pitch_true,
+                    roll_deg=roll_true, tilt_source="given").save(exact / "calibration.json")
         row["exact"] = _score(exact, workers, weights)
     return row
 
