@@ -26,7 +26,7 @@ from functools import cached_property
 import numpy as np
 
 from .acceleration import padded_second_difference, span_frames
-from .calibration import Calibration, camera_from_world_tilt, camera_up, load_calibration, tilt_from_up
+from .calibration import Calibration, camera_from_world_tilt, load_calibration
 from .camera import Intrinsics, turned_view
 from .errors import InputError
 from .features import assemble
@@ -34,7 +34,7 @@ from .grounding import Ground, ankle_acceleration, contact_targets, find_ground,
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
-from .kinematics import attached_points, forward_kinematics
+from .kinematics import attached_points
 from .markers import MARKER_SETS
 from .motion import Motion
 from .network import NETWORK_PATH, HybridCapNetwork, NetworkOutput
@@ -158,7 +158,7 @@ class TakeInputs:
     def stage_tilt(self) -> tuple[float, float]:
         """(pitch_deg, roll_deg) of the stages' camera: zero when levelled, else the calibration's."""
         c = self.calibration
-        return tilt_from_up(self.view.T @ camera_up(c.pitch_deg, c.roll_deg))
+        return (0.0, 0.0) if self.level else (c.pitch_deg, c.roll_deg)
 
     def camera_motion(self, local: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Local rotations (F, 24, 3, 3) and pelvis positions (F, 3) in the stages' frame -> the
@@ -389,7 +389,6 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
         cfg = config or RefinerConfig(fps=inputs.fps, workers=workers)
         local, root = run_refiner(out, root, inputs, cfg, mode, progress)
         seconds["refiner"] = time.perf_counter() - t2
-    stage_joints = forward_kinematics(local, rest - rest[0], root)[1]
     cam_local, cam_root = inputs.camera_motion(local, root)
     motion = Motion(cam_local, cam_root - rest[0], inputs.fps, rest, "camera",
                     {"stage": "refined" if refine else "network"})
@@ -397,7 +396,7 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     unobserved = {s: np.flatnonzero(~imu.observed[:, n]).tolist() for n, s in enumerate(imu.sites)
                   if not imu.observed[:, n].all()}
     kp = inputs.keypoints
-    ground = inputs.camera_ground(ground_of(stage_joints, inputs))
+    ground = inputs.camera_ground(ground_of(motion.joints @ inputs.view, inputs))      # rows: view^T p
     motion.meta.update(ground.meta())
     notes = inputs.notes + [ground.describe()]
     return CaptureResult(motion, net_motion, inputs.frames, np.flatnonzero(~kp.detected).tolist(), unobserved,

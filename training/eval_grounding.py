@@ -95,9 +95,10 @@ def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
     markers_rel = body.marker_set(net.marker_set).positions(out.global_rots, out.fk_joints)
     root0 = solve_root(markers_rel, inputs.canonical, inputs.confidence, fallback=out.root)
     local, root = refine_motion(out, root0, *args, replace(cfg, w_contact=0.0), "offline")
-    ground = ground_of(forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1], inputs)
-    local, root = inputs.camera_motion(local, root)     # the stages' levelled camera -> the camera
     J = forward_kinematics(local, body.rest_joints - body.rest_joints[0], root)[1]
+    ground = ground_of(J, inputs)
+    J = J @ inputs.view.T                               # the stages' levelled camera -> the camera
+    local, root = inputs.camera_motion(local, root)
     m_cam = Motion(local, root - body.rest_joints[0], fps, body.rest_joints, "camera")
     level = standing_camera(m_cam)                      # no ground record: level, lowest foot on the floor
     world = in_world(m_cam, level).joints

@@ -139,8 +139,9 @@ def synthetic_inputs(seq: dict) -> dict:
     kp, conf = seq["kp_pixels"][0].astype(np.float64), seq["kp_conf"][0].astype(np.float64)
     view = level_turn(R)
     canonical = turned_view(canonicalize(kp, intr), view)
-    ori = view.T @ R @ seq["imu_ori"].astype(np.float64)
-    acc = seq["imu_acc"].astype(np.float64) @ (view.T @ R).T
+    to_stages = view.T @ R                                  # world -> the levelled camera
+    ori = to_stages @ seq["imu_ori"].astype(np.float64)
+    acc = seq["imu_acc"].astype(np.float64) @ to_stages.T
     joints_c = seq["joints"].astype(np.float64) @ R.T + t
     body = ScaledBody(seq["rest_joints"].astype(np.float64))
 
