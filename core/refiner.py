@@ -3,7 +3,8 @@ joint angles inside physical limits, initialised from the network.
 
     E = w_3d E_3D + w_2d E_2D + w_acc E_acc + w_ori E_ori      (defaults 10, 1, 10, 30)
 
-- E_3D: joints (camera frame) close to the network's;
+- E_3D: the network's pose, as its pelvis (camera frame, with the weight of all 24
+  joints) and every other joint relative to the pelvis;
 - E_2D: markers reprojected onto the detected keypoints (Z=1 plane), weighted
   by confidence;
 - E_acc: sensor-site accelerations match the measured ones for observed IMUs
@@ -240,15 +241,32 @@ class Observations:
 # Every term works on a batch of frames: residuals (B, rows), Jacobians (B, rows, NP).
 
 class JointsTerm:
-    """E_3D: the joints against the network's (weight w_3d, scale sigma_3d metres)."""
+    """E_3D: the network's pose (weight w_3d, scale sigma_3d metres): its pelvis in the camera
+    frame, weighed as all NUM_JOINTS joints together, and every other joint relative to the pelvis.
+
+    Why not each joint in the camera frame: that holds the body's centroid where the network
+    put it, so where the keypoints and IMUs move the legs (say the network's knees sit too far
+    back) the pelvis is dragged with them under a held upper body, and the torso leans: on an
+    upright synthetic take the refined neck led the pelvis towards the camera by 15-18 mm (the
+    network's own lean 1-4) and by 9-13 mm with this term (docs/evaluation_varied.md). The pelvis
+    keeps the whole body's weight, so the root stays as steady as the tracked one it starts from."""
 
     def __init__(self, cfg: RefinerConfig, points: slice):
-        self.scale, self.points = np.sqrt(cfg.w_3d) / cfg.sigma_3d, points
+        self.points = points
+        n = points.stop - points.start
+        self.scale = np.full((n, 1), np.sqrt(cfg.w_3d) / cfg.sigma_3d)
+        self.scale[0] *= np.sqrt(n)
 
     def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
         B = len(pts)
-        res = ((pts[:, self.points] - obs.joints) * self.scale).reshape(B, -1)
-        return res, (dpts[:, self.points].reshape(B, -1, NP) * self.scale if jac else None)
+        P, N = pts[:, self.points], obs.joints
+        res = np.concatenate([P[:, :1] - N[:, :1], (P[:, 1:] - P[:, :1]) - (N[:, 1:] - N[:, :1])], axis=1)
+        res = (res * self.scale).reshape(B, -1)
+        if not jac:
+            return res, None
+        D = dpts[:, self.points]
+        D = np.concatenate([D[:, :1], D[:, 1:] - D[:, :1]], axis=1)
+        return res, (D * self.scale[..., None]).reshape(B, -1, NP)
 
 
 class KeypointsTerm:

@@ -105,9 +105,10 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     """The demo take's dance with the torso held upright, exact keypoints and calibration: the
     neck's mean signed error relative to the pelvis along the camera axis within 15 mm.
     Each network leans its own way here (2026-12-18: the camera-plane member -25 mm refined -21,
-    the torso-keypoint member +27 / +3); the shipped ensemble of the two measured 0 / -11 then,
-    -4 / -15.0 since the contact term and the batched refiner (the refiner's own lean: E_2D and
-    E_ori move it, docs/evaluation_grounding.md), so this bound is met by a hair."""
+    the torso-keypoint member +27 / +3); the ensemble of the two measured 0 / -11 then, -4 / -15.0
+    after the contact term and the batched refiner, when E_3D held every joint in the camera frame
+    (the pelvis dragged under a held upper body). With E_3D holding the pelvis and the shape
+    relative to it, and the torso member fine-tuned on levelled views: -1.1 / -8.6."""
     from core.skeleton import JOINT_INDEX
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template)
@@ -123,10 +124,9 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     """The upright dance seen by a camera looking down 12 or up 10 degrees (the pitch given):
     the stages see the camera levelled (core.capture), so the torso is not tilted with the
     camera. Measured 2026-12-18 (network alone / refined, mm of lean): pitch 12: +79 / +64
-    before the levelled view, -6 / -17 with it; pitch -10: -68 / -75 before, -6 / -13 with it.
-    The refiner's -10 mm or so is there at every pitch (the level test above: -4 / -15), so the
-    refined bound is 20 mm here; the captured motion is in the camera frame (its pelvis
-    where the truth's is, within 0.2 m)."""
+    before the levelled view, -6 / -17 with it, -3.6 / -12.6 with the pelvis-relative E_3D and
+    the levelled torso member; pitch -10: -68 / -75 before, -6 / -13, then -3.3 / -8.1. The
+    captured motion is in the camera frame (its pelvis where the truth's is, within 0.2 m)."""
     from core.skeleton import JOINT_INDEX
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template, pitch_deg=pitch_deg)
@@ -139,7 +139,7 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
         lean[stage] = 1000 * ((p[:, neck] - p[:, pelvis]) - (q[:, neck] - q[:, pelvis]))[:, 2].mean()
         assert np.median(np.linalg.norm(p[:, 0] - q[:, 0], axis=-1)) < 0.2, stage
     assert abs(lean["network"]) < 15.0, lean
-    assert abs(lean["refined"]) < 20.0, lean
+    assert abs(lean["refined"]) < 15.0, lean
     np.testing.assert_allclose(result.ground.up, [0.0, -np.cos(np.radians(pitch_deg)), -np.sin(np.radians(pitch_deg))],
                                atol=1e-9)
 

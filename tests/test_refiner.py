@@ -131,6 +131,46 @@ def test_pose_matches_generic_kinematics_and_its_jacobians_match_finite_differen
     np.testing.assert_allclose(sub.point_jacobian(sub.attached(bones, offsets), bones), dP[[2, 0]], atol=1e-12)
 
 
+def test_the_network_pose_term_holds_the_pelvis_with_the_body_s_weight_and_the_rest_relative_to_it(template):
+    """E_3D: a network pose shifted as a whole leaves only the pelvis row, with sqrt(24) times a
+    joint's weight (so the root is held as firmly as all 24 joints held it), and a network pose
+    whose pelvis alone moved is matched by every other joint relative to it. The rows' Jacobian
+    matches finite differences of the rows."""
+    from types import SimpleNamespace
+    from core.refiner import NP, JointsTerm, Pose
+    from core.rotations import axis_angle_to_matrix as aa2m
+    rng = np.random.default_rng(7)
+    rest = template.rest_joints
+    cfg = RefinerConfig()
+    term = JointsTerm(cfg, slice(0, 24))
+    scale = np.sqrt(cfg.w_3d) / cfg.sigma_3d
+    params = np.concatenate([rng.uniform(-0.3, 0.3, (2, NP - 3)), [[0.1, -0.2, 4.0]] * 2], axis=1)
+    root_init = aa2m(np.array([[np.pi, 0.2, 0.1], [np.pi, -0.3, 0.0]]))
+    pose = Pose(params, rest, root_init)
+    joints = pose.attached(np.arange(24), np.zeros((24, 3)))
+    dpts = pose.point_jacobian(joints, np.arange(24))
+    shift = np.array([0.03, -0.02, 0.05])
+    res, _ = term(pose, joints, dpts, SimpleNamespace(joints=joints - shift), False)
+    res = res.reshape(2, 24, 3)
+    np.testing.assert_allclose(res[:, 0], np.broadcast_to(shift * scale * np.sqrt(24), (2, 3)), atol=1e-9)
+    np.testing.assert_allclose(res[:, 1:], 0.0, atol=1e-9)
+    moved = joints.copy()
+    moved[:, 0] += shift                              # the network's pelvis alone elsewhere
+    res, J = term(pose, joints, dpts, SimpleNamespace(joints=moved), True)
+    res = res.reshape(2, 24, 3)
+    np.testing.assert_allclose(res[:, 1:], np.broadcast_to(shift * scale, (2, 23, 3)), atol=1e-9)
+    h, net = 1e-6, SimpleNamespace(joints=joints + rng.normal(scale=0.05, size=joints.shape))
+    for k in rng.choice(NP, 10, replace=False):
+        e = np.zeros(NP)
+        e[k] = h
+        rows = []
+        for sign in (1, -1):
+            p = Pose(params + sign * e, rest, root_init)
+            pts = p.attached(np.arange(24), np.zeros((24, 3)))
+            rows.append(term(p, pts, None, net, False)[0])
+        np.testing.assert_allclose(J[..., k], (rows[0] - rows[1]) / (2 * h), atol=1e-5)
+
+
 def test_bounded_lm_solves_a_bounded_problem_and_respects_the_box():
     from core.refiner import bounded_lm
     target = np.array([0.5, 2.0, -3.0])
