@@ -42,6 +42,7 @@ from .refiner import FrameObservations, Refiner, RefinerConfig
 from .root_solve import root_normal_equations
 from .root_track import track_root
 from .skeleton import JOINT_INDEX
+from .smoothing import smooth_motion
 from .take import TAKE_FILE, Take
 from .take_calibration import calibrate_take, take_keypoints
 from .template import load_template
@@ -324,7 +325,8 @@ def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, c
     accelerations in the camera frame, observed (F, N) where they hold data; `sites`
     their names. The other sites' accelerations come from the network (trust gamma_network).
     ground: the floor and contacts found on the network's motion (offline only: a planted
-    foot's place is its mean over the contact, which streaming has not seen yet)."""
+    foot's place is its mean over the contact, which streaming has not seen yet). Offline, the
+    refined motion is smoothed over time (config.smooth_s, core.smoothing)."""
     n_frames = len(root)
     all_sites = body.imu_sites(SITE_NAMES)
     joints_cam = out.fk_joints + root[:, None]
@@ -347,8 +349,10 @@ def refine_motion(out: NetworkOutput, root: np.ndarray, canonical: np.ndarray, c
                                               *((targets[t], ground.up, -ground.camera_height) if use_ground else ())))
     refiner = Refiner(body.rest_joints, body.marker_set(marker_set), body.imu_sites(sites), all_sites, config,
                       clearance)
-    run = refiner.run_offline if mode == "offline" else refiner.run_streaming
-    return run(out.local, root, observations, progress)
+    if mode != "offline":
+        return refiner.run_streaming(out.local, root, observations, progress)
+    local, root = refiner.run_offline(out.local, root, observations, progress)
+    return smooth_motion(local, root, config.fps, config.smooth_s)
 
 
 def run_refiner(out: NetworkOutput, root: np.ndarray, inputs: TakeInputs, config: RefinerConfig,
@@ -363,12 +367,14 @@ def run_refiner(out: NetworkOutput, root: np.ndarray, inputs: TakeInputs, config
 
 
 def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: bool = True,
-            config: RefinerConfig | None = None, progress=None, body=None, workers: int = 1) -> CaptureResult:
+            config: RefinerConfig | None = None, progress=None, body=None, workers: int = 1,
+            smooth_s: float | None = None) -> CaptureResult:
     """progress(done, total) is called through detection, then through refinement; it may
     raise core.errors.Cancelled to stop. body: the performer's Template (e.g. core.rig_fit of a scan); default the shipped one.
     Its rest joints, key bone lengths, markers and IMU sites drive the network and refiner.
     workers: offline refinement in that many processes (windows of the sequence); keep 1
-    inside Blender, whose process should not be forked."""
+    inside Blender, whose process should not be forked. smooth_s: the offline smoothing's sigma
+    in seconds (RefinerConfig.smooth_s; 0: off), when given."""
     if mode not in ("offline", "streaming"):
         raise ValueError("mode must be 'offline' or 'streaming'")
     seconds = {}
@@ -387,6 +393,8 @@ def capture(take: Take, mode: str = "offline", weights=NETWORK_PATH, refine: boo
     if refine:
         t2 = time.perf_counter()
         cfg = config or RefinerConfig(fps=inputs.fps, workers=workers)
+        if smooth_s is not None:
+            cfg = replace(cfg, smooth_s=float(smooth_s))
         local, root = run_refiner(out, root, inputs, cfg, mode, progress)
         seconds["refiner"] = time.perf_counter() - t2
     cam_local, cam_root = inputs.camera_motion(local, root)

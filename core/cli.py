@@ -205,7 +205,8 @@ def _cmd_capture(args) -> int:
     take = load_take(args.take)
     bar = _Bar("detect", "refine")
     try:
-        result = capture(take, args.mode, refine=not args.no_refine, progress=bar, workers=args.workers)
+        result = capture(take, args.mode, refine=not args.no_refine, progress=bar, workers=args.workers,
+                         smooth_s=args.smooth)
     finally:
         bar.close()
     result.motion.meta["made_by"] = MADE_BY_CAPTURE
@@ -286,6 +287,17 @@ def _frame(text: str) -> int:
     return value
 
 
+def non_negative_seconds(text: str) -> float:
+    """--smooth: a number of seconds, at least 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not np.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: give 0 or more seconds")
+    return value
+
+
 def _count(text: str) -> int:
     value = _frame(text)
     if value == 0:
@@ -336,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-refine", action="store_true", help="the network alone")
     p.add_argument("--workers", type=_count, default=min(2, os.cpu_count() or 1),
                    help="offline: refine windows of the take in this many processes (default: up to 2)")
+    p.add_argument("--smooth", type=non_negative_seconds, default=None,
+                   help="offline: smooth the refined motion over time by a centred Gaussian of this sigma, "
+                        "seconds (default 0.05; 0: off)")
     p.set_defaults(fn=_cmd_capture)
     p = sub.add_parser("eval", help="accuracy of a motion against ground truth")
     p.add_argument("motion")

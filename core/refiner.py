@@ -88,6 +88,8 @@ class RefinerConfig:
     acc_span_s: float = ACC_SPAN_S  # E_acc compares accelerations over +-span (rounded to frames, >= 1)
     w_contact: float = 10.0       # E_contact (0: off)
     sigma_contact: float = 0.02   # m: a planted foot's allowed drift, and a sole's below the floor
+    smooth_s: float = 0.05        # offline: the solved motion smoothed by a centred Gaussian of this sigma
+                                  # (seconds; core.smoothing; 0: off). Streaming is never smoothed
 
 
 @dataclass

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import bpy
 
+from ..core.cli import non_negative_seconds
 from ..core.errors import Cancelled, HybridCapError
 
 
@@ -38,6 +39,9 @@ def build_parser():
     p.add_argument("--overlay", help="also render the overlay: an .mp4 file or a folder for PNG frames")
     p.add_argument("--overlay-percent", type=int, default=100, help="overlay size, percent of the video's")
     p.add_argument("--mode", choices=("offline", "streaming"), default="offline")
+    p.add_argument("--smooth", type=non_negative_seconds, default=None,
+                   help="offline: smooth the refined motion over time by a centred Gaussian of this sigma, "
+                        "seconds (default 0.05; 0: off)")
     p.add_argument("--name", help="action name (default: the take folder's name)")
     p.add_argument("--frame-start", type=int, default=1)
     p.add_argument("--frame", choices=("world", "camera"), default="world",
@@ -98,7 +102,7 @@ def capture_to_blend(args) -> dict:
         print(f"  character {rig.name!r}: {bake.check_rig(rig, bone_map).describe()}")
     elif args.bone_map:
         raise HybridCapError("--bone-map goes with --character")
-    result = capture(take, args.mode, progress=_Progress(), body=body)
+    result = capture(take, args.mode, progress=_Progress(), body=body, smooth_s=args.smooth)
     for note in result.notes:
         print(f"  {note}")
     name = args.name or take.root.resolve().name

@@ -334,7 +334,8 @@ class HYBRIDCAP_OT_capture(_BackgroundOperator, bpy.types.Operator):
         rig = _active_rig(context)
         body = body_from_rig(rig) if rig is not None and rig.get(template_rig.RIG_TAG) else None
         self._take = take
-        return jobs.BackgroundJob(capture, take, _settings(context).mode, body=body)
+        settings = _settings(context)
+        return jobs.BackgroundJob(capture, take, settings.mode, body=body, smooth_s=settings.smooth_s)
 
     def finish(self, context, result):
         path = self._take.root / MOTION_FILE

@@ -88,6 +88,9 @@ class HYBRIDCAP_PT_capture(_Panel, bpy.types.Panel):
     def draw(self, context):
         layout, s = self.layout, context.scene.hybridcap
         layout.prop(s, "mode", expand=True)
+        row = layout.row()
+        row.enabled = s.mode == "offline"
+        row.prop(s, "smooth_s")
         layout.operator("hybridcap.capture", icon="REC")
         layout.prop(s, "motion_path")
 

@@ -34,6 +34,10 @@ class HybridCapSettings(bpy.types.PropertyGroup):
     residuals: StringProperty(name="Calibration Residuals", description="Per-sensor residuals of the last calibration")
     mode: EnumProperty(name="Mode", items=(("offline", "Offline", "Whole take at once (windows over the sequence)"),
                                            ("streaming", "Streaming", "Causally, as a live capture would (each result under 1/15 s behind its frame)")))
+    smooth_s: FloatProperty(name="Smoothing", default=0.05, min=0.0, soft_max=0.2, step=1, precision=3,
+                            unit="TIME_ABSOLUTE",
+                            description="Offline: smooth the refined motion over time by a centred Gaussian of this "
+                                        "sigma (0: off; streaming is never smoothed)")
     motion_path: StringProperty(name="Motion", subtype="FILE_PATH", description="The captured motion (.npz)")
     action_name: StringProperty(name="Action", description="Name of the new action (default: the take's name)")
     frame_start: IntProperty(name="Start Frame", default=1, description="Scene frame of the motion's first frame")

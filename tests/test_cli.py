@@ -28,3 +28,16 @@ def test_console_script_installed():
     exe = Path(sys.executable).with_name("hybridcap")
     out = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
     assert out.returncode == 0 and core.__version__ in out.stdout
+
+
+def test_capture_smoothing_is_parsed_and_a_negative_one_is_refused(capsys):
+    parser = cli.build_parser()
+    assert parser.parse_args(["capture", "take", "-o", "m.npz", "--smooth", "0"]).smooth == 0.0
+    assert parser.parse_args(["capture", "take", "-o", "m.npz"]).smooth is None
+    try:
+        parser.parse_args(["capture", "take", "-o", "m.npz", "--smooth", "-0.1"])
+    except SystemExit as stop:
+        assert stop.code == 2
+    else:
+        raise AssertionError("a negative --smooth was accepted")
+    assert "'-0.1': give 0 or more seconds" in capsys.readouterr().err

@@ -8,7 +8,8 @@ pelvis frame by frame and refines without the contact term, on the old world fra
 level camera, the take's lowest foot point on the floor); 'after' is the capture as
 shipped (the pelvis tracked over time, E_contact, the floor from core.grounding with the
 calibration's pitch and roll). Both run the stages in the calibration's levelled camera
-(core.capture.TakeInputs.view) and are scored in the camera's. Scored against gt.npz / gt.json: MPJPE, PA-MPJPE, PCK@0.2,
+(core.capture.TakeInputs.view), both are smoothed over time as the offline capture is
+(RefinerConfig.smooth_s, core.smoothing), and both are scored in the camera's frame. Scored against gt.npz / gt.json: MPJPE, PA-MPJPE, PCK@0.2,
 root error in the camera frame and in the world frame (the truth's world made the same way
 from its true joints and the render camera's true pitch and roll: the floor its feet stand
 on at 0, the camera above the origin), the root's acceleration error (mean and 99th
