@@ -108,7 +108,8 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     the torso-keypoint member +27 / +3); the ensemble of the two measured 0 / -11 then, -4 / -15.0
     after the contact term and the batched refiner, when E_3D held every joint in the camera frame
     (the pelvis dragged under a held upper body). With E_3D holding the pelvis and the shape
-    relative to it, and the torso member fine-tuned on levelled views: -1.1 / -8.6."""
+    relative to it, and the torso member fine-tuned on levelled views: -1.1 / -8.6; with the
+    offline smoothing -8.7."""
     from core.skeleton import JOINT_INDEX
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template)
@@ -125,7 +126,8 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     the stages see the camera levelled (core.capture), so the torso is not tilted with the
     camera. Measured 2026-12-18 (network alone / refined, mm of lean): pitch 12: +79 / +64
     before the levelled view, -6 / -17 with it, -3.6 / -12.6 with the pelvis-relative E_3D and
-    the levelled torso member; pitch -10: -68 / -75 before, -6 / -13, then -3.3 / -8.1. The
+    the levelled torso member (-12.7 smoothed); pitch -10: -68 / -75 before, -6 / -13, then
+    -3.3 / -8.1 (the same smoothed). The
     captured motion is in the camera frame (its pelvis where the truth's is, within 0.2 m)."""
     from core.skeleton import JOINT_INDEX
     from helpers import upright_take
