@@ -287,6 +287,14 @@ def _frame(text: str) -> int:
     return value
 
 
+def add_smooth_argument(parser: argparse.ArgumentParser) -> None:
+    """--smooth, as `hybridcap capture` and the Blender batch take it (None: the default)."""
+    from .smoothing import DEFAULT_SIGMA_S
+    parser.add_argument("--smooth", type=non_negative_seconds, default=None,
+                        help="offline: smooth the refined motion over time by a centred Gaussian of this sigma, "
+                             f"seconds (default {DEFAULT_SIGMA_S:g}; 0: off)")
+
+
 def non_negative_seconds(text: str) -> float:
     """--smooth: a number of seconds, at least 0."""
     try:
@@ -348,9 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-refine", action="store_true", help="the network alone")
     p.add_argument("--workers", type=_count, default=min(2, os.cpu_count() or 1),
                    help="offline: refine windows of the take in this many processes (default: up to 2)")
-    p.add_argument("--smooth", type=non_negative_seconds, default=None,
-                   help="offline: smooth the refined motion over time by a centred Gaussian of this sigma, "
-                        "seconds (default 0.05; 0: off)")
+    add_smooth_argument(p)
     p.set_defaults(fn=_cmd_capture)
     p = sub.add_parser("eval", help="accuracy of a motion against ground truth")
     p.add_argument("motion")

@@ -57,6 +57,7 @@ from .rotations import (
     matrix_to_euler_per_joint,
 )
 from .skeleton import ANCESTORS, EULER_ORDER, NUM_JOINTS, PARENTS
+from .smoothing import DEFAULT_SIGMA_S
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 ROOT_ORDER = "XYZ"
@@ -88,8 +89,8 @@ class RefinerConfig:
     acc_span_s: float = ACC_SPAN_S  # E_acc compares accelerations over +-span (rounded to frames, >= 1)
     w_contact: float = 10.0       # E_contact (0: off)
     sigma_contact: float = 0.02   # m: a planted foot's allowed drift, and a sole's below the floor
-    smooth_s: float = 0.05        # offline: the solved motion smoothed by a centred Gaussian of this sigma
-                                  # (seconds; core.smoothing; 0: off). Streaming is never smoothed
+    smooth_s: float = DEFAULT_SIGMA_S  # offline: the solved motion smoothed by a centred Gaussian of
+                                       # this sigma (seconds; core.smoothing; 0: off). Streaming never is
 
 
 @dataclass

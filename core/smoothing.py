@@ -14,9 +14,12 @@ frames this is the rotation average and stays inside the joint's motion.
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from .rotations import matrix_to_quat, quat_to_matrix
+
+# The offline capture's sigma (RefinerConfig.smooth_s, the --smooth options' and the Capture
+# panel's default): measured on docs/evaluation_varied.md's rendered takes.
+DEFAULT_SIGMA_S = 0.05
 
 
 def one_signed(q: np.ndarray) -> np.ndarray:
@@ -34,6 +37,8 @@ def smooth_motion(local: np.ndarray, root: np.ndarray, fps: float, sigma_s: floa
     sigma = float(sigma_s) * float(fps)
     if sigma <= 0 or len(root) < 2:
         return local, root
+    # scipy on first use: the command line and the add-on's settings read DEFAULT_SIGMA_S at start-up.
+    from scipy.ndimage import gaussian_filter1d
     q = gaussian_filter1d(one_signed(matrix_to_quat(local)), sigma, axis=0, mode="nearest")
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     return quat_to_matrix(q), gaussian_filter1d(np.asarray(root, dtype=np.float64), sigma, axis=0, mode="nearest")

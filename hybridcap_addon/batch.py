@@ -18,7 +18,7 @@ from pathlib import Path
 
 import bpy
 
-from ..core.cli import non_negative_seconds
+from ..core.cli import add_smooth_argument
 from ..core.errors import Cancelled, HybridCapError
 
 
@@ -39,9 +39,7 @@ def build_parser():
     p.add_argument("--overlay", help="also render the overlay: an .mp4 file or a folder for PNG frames")
     p.add_argument("--overlay-percent", type=int, default=100, help="overlay size, percent of the video's")
     p.add_argument("--mode", choices=("offline", "streaming"), default="offline")
-    p.add_argument("--smooth", type=non_negative_seconds, default=None,
-                   help="offline: smooth the refined motion over time by a centred Gaussian of this sigma, "
-                        "seconds (default 0.05; 0: off)")
+    add_smooth_argument(p)
     p.add_argument("--name", help="action name (default: the take folder's name)")
     p.add_argument("--frame-start", type=int, default=1)
     p.add_argument("--frame", choices=("world", "camera"), default="world",

@@ -5,6 +5,7 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty, 
 
 from ..core import imu_formats
 from ..core.bone_maps import PRESETS
+from ..core.smoothing import DEFAULT_SIGMA_S
 
 # The Bone Map menu: detection, every preset of core.bone_maps' one registry, a saved map.
 BONE_MAP_ITEMS = (
@@ -34,7 +35,7 @@ class HybridCapSettings(bpy.types.PropertyGroup):
     residuals: StringProperty(name="Calibration Residuals", description="Per-sensor residuals of the last calibration")
     mode: EnumProperty(name="Mode", items=(("offline", "Offline", "Whole take at once (windows over the sequence)"),
                                            ("streaming", "Streaming", "Causally, as a live capture would (each result under 1/15 s behind its frame)")))
-    smooth_s: FloatProperty(name="Smoothing", default=0.05, min=0.0, soft_max=0.2, step=1, precision=3,
+    smooth_s: FloatProperty(name="Smoothing", default=DEFAULT_SIGMA_S, min=0.0, soft_max=0.2, step=1, precision=3,
                             unit="TIME_ABSOLUTE",
                             description="Offline: smooth the refined motion over time by a centred Gaussian of this "
                                         "sigma (0: off; streaming is never smoothed)")
