@@ -168,15 +168,6 @@ class Pose:
         """The point each angle turns about (its joint), (B, 72, 3)."""
         return np.concatenate([np.repeat(self.J[:, 1:], 3, 1), np.repeat(self.J[:, :1], 3, 1)], axis=1)
 
-    @cached_property
-    def skew(self) -> np.ndarray:
-        """[axis]x of every angle, (B, 72, 3, 3): only the Jacobians need it."""
-        x, y, z = np.moveaxis(self.axes, -1, 0)
-        skew = np.zeros(self.axes.shape + (3,))
-        skew[..., 0, 1], skew[..., 0, 2], skew[..., 1, 2] = -z, y, -x
-        skew[..., 1, 0], skew[..., 2, 0], skew[..., 2, 1] = z, -y, x
-        return skew
-
     def attached(self, joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:
         """Points on bones `joints` (P,) at rest-frame `offsets` (P, 3) -> (B, P, 3)."""
         return self.J[:, joints] + (self.G[:, joints] @ offsets[..., None])[..., 0]
@@ -186,19 +177,31 @@ class Pose:
         axis x (point - pivot); translation moves all."""
         B, P = points.shape[:2]
         mask = ANGLE_ANCESTORS[joints]                                           # (P, 72)
-        by_component = self.skew.transpose(0, 2, 1, 3).reshape(B, -1, 3)        # (B, 3 x 72, 3)
-        pivot_term = (self.skew @ self.pivots[..., None])[..., 0]                # axis x pivot, (B, 72, 3)
-        d = (points @ by_component.transpose(0, 2, 1)).reshape(B, P, 3, -1) - pivot_term.transpose(0, 2, 1)[:, None]
+        # The angles' cross-product matrices, row i of every angle's [axis]x side by side:
+        # skew[b, i, k] @ v = (axis_k x v)_i, so one product gives every point's axis x point.
+        x, y, z = np.moveaxis(self.axes, -1, 0)
+        skew = np.zeros((B, 3) + self.axes.shape[1:])                            # (B, 3, 72, 3)
+        skew[:, 0, :, 1], skew[:, 0, :, 2], skew[:, 1, :, 0] = -z, y, z
+        skew[:, 1, :, 2], skew[:, 2, :, 0], skew[:, 2, :, 1] = -x, -y, x
+        pivot_term = (skew * self.pivots[:, None]).sum(-1)                       # axis x pivot, (B, 3, 72)
+        d = (points @ skew.reshape(B, -1, 3).transpose(0, 2, 1)).reshape(B, P, 3, -1) - pivot_term[:, None]
         jac = np.zeros((B, P, 3, NP))
         jac[..., :ROOT_TRANSLATION.start] = d * mask[:, None, :]
         jac[..., ROOT_TRANSLATION] = np.eye(3)
         return jac
 
     def rotation_jacobian(self, bones: np.ndarray) -> np.ndarray:
-        """d G_bone / d params, (B, N, 3, 3, NP): [axis]x G_bone for the angles above the bone."""
-        d = (self.skew[:, None] @ self.G[:, bones][:, :, None]) * ANGLE_ANCESTORS[bones][..., None, None]  # (B, N, 72, 3, 3)
-        jac = np.zeros(d.shape[:2] + (3, 3, NP))
-        jac[..., :ROOT_TRANSLATION.start] = np.moveaxis(d, 2, -1)      # translation turns no bone
+        """d G_bone / d params, (B, N, 3, 3, NP): [axis]x G_bone for the angles above the bone,
+        row by row of the cross product (a x g)_i, for all of G's columns g at once."""
+        ax, ay, az = (self.axes[:, None, None, :, i] for i in range(3))       # (B, 1, 1, 72)
+        G = self.G[:, bones]                                                   # (B, N, 3, 3)
+        g0, g1, g2 = (G[:, :, i, :, None] for i in range(3))                  # rows of G, (B, N, 3, 1)
+        mask = ANGLE_ANCESTORS[bones][:, None, :]                             # (N, 1, 72)
+        jac = np.zeros(G.shape + (NP,))                                        # translation turns no bone
+        angles = slice(0, ROOT_TRANSLATION.start)
+        jac[:, :, 0, :, angles] = (ay * g2 - az * g1) * mask
+        jac[:, :, 1, :, angles] = (az * g0 - ax * g2) * mask
+        jac[:, :, 2, :, angles] = (ax * g1 - ay * g0) * mask
         return jac
 
 
@@ -584,6 +587,8 @@ class Refiner:
             return Jt @ J, (Jt @ np.concatenate([r[:, :m], r_acc], axis=1)[..., None])[..., 0]
 
         x = self._minimise(fun, jac, normal, params0)
+        if "x" in last and np.array_equal(last["x"], x):      # every problem's last step was taken
+            return x, last["pose"]
         return x, Pose(x, self.rest, root_init)
 
     # --- streaming ---------------------------------------------------------------------
