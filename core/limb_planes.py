@@ -149,7 +149,8 @@ def image_line_residual(direction: np.ndarray, start: np.ndarray, end: np.ndarra
 def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: list[tuple[int, int]],
                     sensor_rots: np.ndarray, observed: np.ndarray, up_inertial: np.ndarray, R_i2c_start: np.ndarray,
                     limb_in_sensor_start: np.ndarray, tilt_deg: tuple[float, float] | None = None,
-                    verticals: np.ndarray | None = None, mirror: np.ndarray | None = None) -> LimbPlaneFit:
+                    verticals: np.ndarray | None = None, mirror: np.ndarray | None = None,
+                    limb_prior_deg: np.ndarray | None = None) -> LimbPlaneFit:
     """canonical_kp (F, M, 2), confidence (F, M); segments: per sensor the keypoint indices
     of its limb's two ends; sensor_rots (F, N, 3, 3) sensor -> inertial, observed (F, N);
     R_i2c_start, limb_in_sensor_start (N, 3): a first calibration to start from.
@@ -161,7 +162,12 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     from its near one (image_line_residual); the plane angle only reports the fit (rms_deg).
     mirror (M,): each keypoint's left/right counterpart. Given, frames whose keypoints fit the
     sensors much better with the sides exchanged (a detector's swap, common in back views)
-    are fitted exchanged, found anew after each fit (SWAP_ROUNDS)."""
+    are fitted exchanged, found anew after each fit (SWAP_ROUNDS). limb_prior_deg (N,): how far
+    each limb's direction in its sensor may move from limb_in_sensor_start at the cost of one
+    keypoint's noise (RESIDUAL_FLOOR); inf (the default) leaves it free. Free, the limb
+    directions and the camera's pitch nearly trade against each other (a limb that hangs
+    turns with the camera's tilt or with its own axis alike), so the keypoints' bias goes
+    into both; a start that does not depend on the tilt (the canonical held frames) pins them."""
     up_i = np.asarray(up_inertial, dtype=np.float64) / np.linalg.norm(up_inertial)
     N = len(segments)
     rows = _plane_rows(canonical_kp, confidence, segments, observed)
@@ -194,11 +200,17 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
         t_idx, n_idx, start, end, _, w = rows_
         return w * image_line_residual(limbs_of(x, t_idx, n_idx), start, end)
 
+    # Each limb's direction in its sensor held near its start (the two held frames' estimate) by
+    # limb_prior_deg (one sigma; inf: free), in the rows' units (RESIDUAL_FLOOR per sigma).
+    prior = np.full(N, np.inf) if limb_prior_deg is None else np.asarray(limb_prior_deg, dtype=np.float64)
+    prior_scale = np.repeat(RESIDUAL_FLOOR / np.radians(prior), 2)
+
     def solve(rows_, x0):
         def residuals(x):
             ups = np.broadcast_to(unpack(x)[0] @ up_i, (len(vert), 3))
             return np.concatenate([row_residuals(x, rows_),
-                                   np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1])])
+                                   np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1]),
+                                   prior_scale * x[-2 * N:]])
         return least_squares(residuals, x0, loss="soft_l1", f_scale=SOFT_L1_SCALE, x_scale=0.1)
 
     p0, r0 = tilt_from_up(R_i2c_start @ up_i)
@@ -238,6 +250,9 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     if solve_tilt:
         note += f"camera pitch {pitch:+.1f} +- {show(sigma[0])} deg, roll {roll:+.1f} +- {show(sigma[1])} deg, "
     note += f"heading +- {show(sigma[2])} deg"
+    if np.isfinite(prior).any():
+        note += (f"; {int(np.isfinite(prior).sum())} of {N} limbs held near their direction in the "
+                 "calibration frames")
     if swapped.any():
         note += f"; {swapped.sum()} frames fitted with their left and right keypoints exchanged (the detector's swaps)"
     if not usable:

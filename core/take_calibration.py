@@ -37,6 +37,13 @@ CANONICAL_RESIDUAL_DEG = 2.0
 # several degrees on the forearms), so there only the two frames' residual decides.
 TRUSTED_FIT_RMS_DEG = 2.5
 TRUSTED_FIT_DEVIATION_DEG = 3.0
+# A sensor held in the canonical poses (its two frames within CANONICAL_RESIDUAL_DEG) has its limb
+# direction in the sensor frame from those frames, whatever the camera's tilt (the tilt turns the
+# canonical bones and R_I2C alike). The limb-plane fit keeps it there: moving it this far costs as
+# much as one keypoint's noise (core.limb_planes, limb_prior_deg). Free, the limb directions trade
+# against the pitch, and MediaPipe's keypoints pulled the pitch 2.6-3.6 deg off on rendered takes
+# (exact keypoints: within 0.1); held, 0.3-0.7 (docs/calibration_evaluation.md).
+HELD_LIMB_PRIOR_DEG = 0.3
 
 
 @dataclass
@@ -312,7 +319,9 @@ def _limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray
 def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offset: float, sites, markers,
                     rest_joints: np.ndarray, first: Calibration, tilt, verticals: np.ndarray) -> LimbPlaneFit:
     """core.limb_planes over the whole take, started from the two-frame calibration `first`.
-    Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb)."""
+    Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb); sensors
+    held in the canonical poses keep their limb direction near the two frames'
+    (HELD_LIMB_PRIOR_DEG)."""
     imu = frames_from_recording(rec, site_to_sensor, np.arange(len(kp)) / kp.fps, offset, allow_partial=True)
     segments = _limb_segments(markers, sites)
     use = [n for n, seg in enumerate(segments) if seg is not None]
@@ -321,9 +330,11 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
                             False, "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = _limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
+    held = [max(first.residual_deg.get(sites.names[n], (np.inf,))) <= CANONICAL_RESIDUAL_DEG for n in use]
+    prior = np.where(held, HELD_LIMB_PRIOR_DEG, np.inf)
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
                           imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
-                          markers.mirror_permutation())
+                          markers.mirror_permutation(), prior)
     limbs = np.full((len(segments), 3), np.nan)
     limbs[use] = fit.limb_in_sensor
     fit.limb_in_sensor = limbs
