@@ -41,8 +41,9 @@ TRUSTED_FIT_DEVIATION_DEG = 3.0
 # direction in the sensor frame from those frames, whatever the camera's tilt (the tilt turns the
 # canonical bones and R_I2C alike). The limb-plane fit keeps it there: moving it this far costs as
 # much as one keypoint's noise (core.limb_planes, limb_prior_deg). Free, the limb directions trade
-# against the pitch, and MediaPipe's keypoints pulled the pitch 2.6-3.6 deg off on rendered takes
-# (exact keypoints: within 0.1); held, 0.3-0.7 (docs/calibration_evaluation.md).
+# against the pitch, and MediaPipe's keypoints pulled the fit's pitch 0.8-9.6 deg off on eight
+# rendered takes with canonical holds (camera_high with exact keypoints: within 0.1); held, within
+# 1.2 deg on seven of them (docs/calibration_evaluation.md).
 HELD_LIMB_PRIOR_DEG = 0.3
 
 
