@@ -202,15 +202,17 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
 
     # Each limb's direction in its sensor held near its start (the two held frames' estimate) by
     # limb_prior_deg (one sigma; inf: free), in the rows' units (RESIDUAL_FLOOR per sigma).
+    # Only held limbs get rows, so a fit without any is the free fit exactly.
     prior = np.full(N, np.inf) if limb_prior_deg is None else np.asarray(limb_prior_deg, dtype=np.float64)
-    prior_scale = np.repeat(RESIDUAL_FLOOR / np.radians(prior), 2)
+    held_offsets = np.repeat(np.isfinite(prior), 2)
+    prior_scale = RESIDUAL_FLOOR / np.radians(np.repeat(prior, 2)[held_offsets])
 
     def solve(rows_, x0):
         def residuals(x):
             ups = np.broadcast_to(unpack(x)[0] @ up_i, (len(vert), 3))
             return np.concatenate([row_residuals(x, rows_),
                                    np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1]),
-                                   prior_scale * x[-2 * N:]])
+                                   prior_scale * x[-2 * N:][held_offsets]])
         return least_squares(residuals, x0, loss="soft_l1", f_scale=SOFT_L1_SCALE, x_scale=0.1)
 
     p0, r0 = tilt_from_up(R_i2c_start @ up_i)

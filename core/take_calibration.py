@@ -244,7 +244,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     # the canonical bones are exact (and beat any estimate from the keypoints); a limb held
     # off them shows as a residual between its two frames.
     canonical = two_frame(*tilt, source, sigma)
-    off = [s for s in sites.names if max(canonical.residual_deg[s]) > CANONICAL_RESIDUAL_DEG]
+    off = [s for s in sites.names if not _held_canonically(canonical, s)]
     pose_bones = canonical_bone_orientations(template.rest_joints, sites, body_to_camera(yaw_deg, *tilt))
     limb_rest = _limb_rest_directions(sites, markers, template.rest_joints)
     limbs = {pose: np.einsum("ij,njk,nk->ni", fit.R_i2c, sensors[pose], fit.limb_in_sensor) for pose in pose_bones}
@@ -279,6 +279,12 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     result.offset_s = float(offset)
     result.save(take.calibration_path)
     return TakeCalibration(result, float(offset), sync, notes)
+
+
+def _held_canonically(calibration: Calibration, site: str) -> bool:
+    """Whether the sensor's two frames agree with the canonical A- and T-pose (a two-frame
+    calibration's residuals; the tilt does not change them)."""
+    return max(calibration.residual_deg[site]) <= CANONICAL_RESIDUAL_DEG
 
 
 def level_or_tilted(sigma: float, prior: float) -> float:
@@ -331,8 +337,7 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
                             False, "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = _limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
-    held = [max(first.residual_deg.get(sites.names[n], (np.inf,))) <= CANONICAL_RESIDUAL_DEG for n in use]
-    prior = np.where(held, HELD_LIMB_PRIOR_DEG, np.inf)
+    prior = np.array([HELD_LIMB_PRIOR_DEG if _held_canonically(first, sites.names[n]) else np.inf for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
                           imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
                           markers.mirror_permutation(), prior)
