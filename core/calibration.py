@@ -96,6 +96,7 @@ class Calibration:
     tilt_source: str = "level"                # "given", "estimated" or "level"
     tilt_sigma_deg: tuple[float, float] | None = None     # (pitch, roll) 1-sigma when estimated
     held_deviation_deg: dict[str, tuple[float, float]] = field(default_factory=dict)  # site -> (A, T) from canonical
+    held_canonically: tuple[str, ...] | None = None  # sites whose two frames agree with the canonical poses
 
     def bone_orientations(self, sites, quats: np.ndarray) -> np.ndarray:
         """Sensor quaternions (F, N, 4) -> bone orientations in the camera frame (F, N, 3, 3):
@@ -132,6 +133,7 @@ class Calibration:
             "tilt_source": self.tilt_source,
             "tilt_sigma_deg": None if self.tilt_sigma_deg is None else list(self.tilt_sigma_deg),
             "held_deviation_deg": {s: list(d) for s, d in self.held_deviation_deg.items()},
+            "held_canonically": None if self.held_canonically is None else list(self.held_canonically),
             "offset_s": self.offset_s,
         }
 
@@ -150,7 +152,8 @@ def load_calibration(path) -> Calibration:
                            float(d.get("yaw_deg", 0.0)), float(d.get("pitch_deg", 0.0)),
                            float(d.get("offset_s", 0.0)), float(d.get("roll_deg", 0.0)),
                            str(d.get("tilt_source", "level")), None if sigma is None else tuple(sigma),
-                           {s: tuple(v) for s, v in d.get("held_deviation_deg", {}).items()})
+                           {s: tuple(v) for s, v in d.get("held_deviation_deg", {}).items()},
+                           None if d.get("held_canonically") is None else tuple(d["held_canonically"]))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"not a HybridCap calibration file ({exc})", path=str(path)) from None
 

@@ -30,7 +30,7 @@ from .calibration import Calibration, camera_from_world_tilt, load_calibration
 from .camera import Intrinsics, turned_view
 from .errors import InputError
 from .features import assemble
-from .grounding import Ground, ankle_acceleration, contact_targets, find_ground, sole_clearance
+from .grounding import FloorPitch, Ground, ankle_acceleration, contact_targets, find_ground, floor_pitch, sole_clearance
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
@@ -220,17 +220,10 @@ def performer_body(take: Take, body=None) -> tuple[object, str]:
         f"performer height {float(height):.2f} m from take.json (the template scaled x{float(height) / template.height:.3f})"
 
 
-def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_MARKER_SET) -> TakeInputs:
-    """Stage 1: the take's keypoints (read or detected once), its calibration (calibration.json,
-    made from the same keypoints if missing) and its IMU data on the video's frames.
-    marker_set: the layout the network takes; keypoints in another one (OpenPose BODY_25 or
-    COCO-18) are mapped onto it, the points it lacks unseen. progress(done, total) runs
-    through detection and may raise core.errors.Cancelled."""
-    kp, source = take_keypoints(take, progress)
-    if progress is not None:
-        progress(len(kp), len(kp))          # detection done (or read from a file)
-    notes = [source]
-    calibration_kp = (kp, source)           # calibration uses the keypoints as they came
+def network_keypoints(take: Take, kp: Keypoints, marker_set: str, notes: list[str]) -> Keypoints:
+    """A take's keypoints as the network reads them: in `marker_set`'s layout (keypoints in
+    another one, OpenPose BODY_25 or COCO-18, mapped onto it, the points it lacks unseen) and
+    padded with empty frames to the video's length. What was done goes in notes."""
     if kp.marker_set != marker_set:
         layout = kp.marker_set
         kp, carried = remap_keypoints(kp, marker_set)
@@ -244,6 +237,31 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
     kp, padded = _pad(kp, n_frames)
     if padded:
         notes.append(f"keypoints end {padded} frames before the video: those frames have no 2D input")
+    return kp
+
+
+def inputs_on_frames(take: Take, kp: Keypoints, template, calib: Calibration, notes: list[str]) -> TakeInputs:
+    """TakeInputs from the network's keypoints (network_keypoints) and a calibration: the IMU
+    log resampled onto the video's frames (frames the log does not cover, or dropouts, are
+    marked unobserved rather than fatal)."""
+    rec = take.load_imu()
+    site_to_sensor = resolve_mapping(rec, take.sensor_map, take.sites)
+    imu = frames_from_recording(rec, site_to_sensor, np.arange(len(kp)) / kp.fps, calib.offset_s, allow_partial=True)
+    notes += imu.notes
+    return TakeInputs(kp, take.intrinsics(kp.width, kp.height), calib, imu, template, notes)
+
+
+def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_MARKER_SET) -> TakeInputs:
+    """Stage 1: the take's keypoints (read or detected once), its calibration (calibration.json,
+    made from the same keypoints if missing) and its IMU data on the video's frames.
+    marker_set: the layout the network takes (network_keypoints). progress(done, total) runs
+    through detection and may raise core.errors.Cancelled."""
+    kp, source = take_keypoints(take, progress)
+    if progress is not None:
+        progress(len(kp), len(kp))          # detection done (or read from a file)
+    notes = [source]
+    calibration_kp = (kp, source)           # calibration uses the keypoints as they came
+    kp = network_keypoints(take, kp, marker_set, notes)
     template, size_note = performer_body(take, body)
     if size_note:
         notes.append(size_note)
@@ -260,12 +278,31 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
         tc = calibrate_take(take, keypoints=calibration_kp, body=template)
         calib = tc.calibration
         notes += tc.notes[1:]
-    rec = take.load_imu()
-    site_to_sensor = resolve_mapping(rec, take.sensor_map, take.sites)
-    # Frames the log does not cover, or dropouts, are marked unobserved rather than fatal.
-    imu = frames_from_recording(rec, site_to_sensor, np.arange(n_frames) / kp.fps, calib.offset_s, allow_partial=True)
-    notes += imu.notes
-    return TakeInputs(kp, take.intrinsics(kp.width, kp.height), calib, imu, template, notes)
+    return inputs_on_frames(take, kp, template, calib, notes)
+
+
+def floor_pitch_of_take(take: Take, calibration: Calibration, keypoints: tuple[Keypoints, str], body,
+                        net: HybridCapNetwork | None = None) -> FloorPitch | None:
+    """The camera's pitch from the floor under the network's motion (core.grounding.floor_pitch):
+    the shipped network and the pelvis track on the take calibrated as `calibration` says, the
+    contacts found along that calibration's up and then, once, along the floor's. For
+    core.take_calibration, where no limb anchors the limb-plane fit's pitch."""
+    net = net or HybridCapNetwork(NETWORK_PATH)
+    kp = network_keypoints(take, keypoints[0], net.marker_set, [])
+    inputs = inputs_on_frames(take, kp, body, calibration, [])
+    out = run_network(net, inputs)
+    joints = (out.fk_joints + solve_pelvis(out, inputs)[:, None]) @ inputs.view.T      # the camera's frame
+    clearance = sole_clearance(body.rest_joints, getattr(body, "vertices", None))
+    ankle = inputs.ankle_acceleration
+    pitch, found = calibration.pitch_deg, None
+    for _ in range(2):
+        ground = find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None), pitch,
+                             calibration.roll_deg, ankle)
+        found = floor_pitch(joints, ground.contacts, clearance, pitch, calibration.roll_deg)
+        if found is None:
+            return None
+        pitch = found.pitch_deg
+    return found
 
 
 def run_network(net: HybridCapNetwork, inputs: TakeInputs, mode: str = "offline") -> NetworkOutput:

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from .acceleration import padded_second_difference, span_frames
 from .calibration import camera_from_world_tilt, camera_up
@@ -158,3 +159,49 @@ def contact_targets(joints: np.ndarray, ground: Ground, clearance: np.ndarray) -
             flat = p - (p @ up)[:, None] * up
             out[a:b, k] = flat + (floor + clearance[k])[:, None] * up
     return out
+
+
+# The floor's pitch (floor_pitch): a block bootstrap over the contact runs (a run's frames
+# share their depth error, so frames are not independent draws), with a fixed seed so a take
+# always gives the same answer.
+FLOOR_BOOTSTRAP_DRAWS = 40
+FLOOR_RESIDUAL_SCALE = 0.03    # m: soft-L1 scale of a contact point's height off the floor
+
+
+@dataclass(frozen=True)
+class FloorPitch:
+    """The camera's pitch as the floor under the feet's contacts shows it."""
+    pitch_deg: float
+    sigma_deg: float               # the bootstrap's spread over contact runs
+    camera_height: float           # m
+    runs: int                      # contact runs it rests on
+    depth_spread: float            # m: the contact points' 10th-90th percentile depth range
+
+
+def floor_pitch(joints: np.ndarray, contacts: np.ndarray, clearance: np.ndarray, pitch_deg: float,
+                roll_deg: float) -> FloorPitch | None:
+    """Camera-frame joints (F, 24, 3) and their contacts (F, 2) -> the pitch of the plane the
+    planted soles lie on (roll held at roll_deg, the search from pitch_deg), or None without
+    two contact runs. The tilt of that plane does not depend on the pitch the pose was solved
+    with: the soles' places come from their rays and the root's depth, and a scale error in the
+    depth scales the plane without turning it. What turns it is depth error that grows or shrinks
+    with distance, which the bootstrap's spread only partly shows."""
+    idx = np.array(FOOT_JOINTS)
+    blocks = [(joints[a:b, idx[k]].reshape(-1, 3), np.tile(clearance[k], b - a))
+              for k in range(2) for a, b in runs(contacts[:, k])]
+    if len(blocks) < 2:
+        return None
+
+    def fit(picked):
+        P = np.concatenate([blocks[i][0] for i in picked])
+        c = np.concatenate([blocks[i][1] for i in picked])
+        return least_squares(lambda x: P @ camera_up(x[0], roll_deg) + x[1] - c, [pitch_deg, P[:, 1].mean() + c.mean()],
+                             loss="soft_l1", f_scale=FLOOR_RESIDUAL_SCALE).x
+
+    every = np.arange(len(blocks))
+    pitch, height = fit(every)
+    rng = np.random.default_rng(0)
+    draws = [fit(rng.integers(0, len(blocks), len(blocks)))[0] for _ in range(FLOOR_BOOTSTRAP_DRAWS)]
+    depth = np.concatenate([b[0][:, 2] for b in blocks])
+    return FloorPitch(float(pitch), float(np.std(draws)), float(height), len(blocks),
+                      float(np.percentile(depth, 90) - np.percentile(depth, 10)))

@@ -45,6 +45,14 @@ TRUSTED_FIT_DEVIATION_DEG = 3.0
 # rendered takes with canonical holds (camera_high with exact keypoints: within 0.1); held, within
 # 1.2 deg on seven of them (docs/calibration_evaluation.md).
 HELD_LIMB_PRIOR_DEG = 0.3
+# Where no sensor was held in the canonical poses, the pitch comes from the floor under the
+# feet's contacts (core.grounding.floor_pitch) when at least FLOOR_MIN_RUNS contact runs give it
+# within FLOOR_PITCH_MOST_SIGMA_DEG (bootstrap); on twelve rendered takes those within it were
+# 0.1-3.0 deg off, those beyond 4-8 deg off (docs/calibration_evaluation.md). FLOOR_TILT_ERROR_DEG:
+# the bias beyond the bootstrap's spread (depth error that grows with distance turns the floor).
+FLOOR_MIN_RUNS = 6
+FLOOR_PITCH_MOST_SIGMA_DEG = 2.0
+FLOOR_TILT_ERROR_DEG = 1.5
 
 
 @dataclass
@@ -137,7 +145,8 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
                    yaw_deg: float | None = None, pitch_deg: float | None = None, window: int | None = None,
                    offset: float | str | None = None, progress: Progress | None = None,
                    roll_deg: float | None = None, body=None, tilt: str | None = None,
-                   keypoints: tuple[Keypoints, str] | None = None) -> TakeCalibration:
+                   keypoints: tuple[Keypoints, str] | None = None, floor: bool = True,
+                   floor_tilt: tuple[float, tuple[float, float]] | None = None) -> TakeCalibration:
     """Arguments left None come from take.json; the result is saved to calibration.json.
 
     A pose frame that take.json does not give, or gives outside the video, is looked
@@ -153,6 +162,9 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     CANONICAL_RESIDUAL_DEG were held off them: their bones at the two frames come from
     the limb-plane fit, and R_I2C too; with too little motion for the fit, from the held
     frames' keypoints (core.held_pose). The notes say which.
+    Where no sensor was held in the canonical poses, nothing anchors the fit's pitch, and with
+    `floor` the pitch comes from the floor under the take's feet instead where that is sure
+    (floor_checked); floor_tilt (pitch, (pitch sigma, roll sigma)) is how that second pass is told.
     body: the performer's Template (default the shipped one). keypoints: (Keypoints, where
     they came from) when the caller has read them already (core.capture)."""
     cfg = take.calibration
@@ -213,10 +225,14 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
         return calibrate(sensors["apose"], sensors["tpose"], sites, template.rest_joints, rec.up, yaw_deg,
                          pitch, roll, held, source, sigma)
 
+    if floor_tilt is not None:
+        pitch_deg = floor_tilt[0]
     numbers = pitch_deg is not None or roll_deg is not None
     given = numbers or tilt_mode == "level"
     tilt = (float(pitch_deg or 0.0), float(roll_deg or 0.0)) if given else None
     source, sigma = ("given" if numbers else "level"), None
+    if floor_tilt is not None:
+        source, sigma = "floor", tuple(float(v) for v in floor_tilt[1])
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
@@ -274,11 +290,45 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
         result = two_frame(*tilt, source, sigma, lifted=True)
         notes.append(f"held off the canonical poses: {', '.join(off)}; the take has too little motion for the "
                      "limb-plane fit, so the bones are lifted from the held frames' keypoints (less accurate)")
-    notes += result.report()
     result.apose_frame, result.tpose_frame = int(apose_frame), int(tpose_frame)
     result.offset_s = float(offset)
+    result.held_canonically = tuple(s for s in sites.names if _held_canonically(first, s))
+    if floor and not given and not result.held_canonically:
+        checked = floor_checked(take, result, (kp, source), template, window, tilt_mode, notes)
+        if checked is not None:
+            checked.sync = sync
+            return checked
+    notes += result.report()
     result.save(take.calibration_path)
     return TakeCalibration(result, float(offset), sync, notes)
+
+
+def floor_checked(take: Take, calibration: Calibration, keypoints: tuple[Keypoints, str], template, window: int,
+                  tilt_mode: str, notes: list[str]) -> TakeCalibration | None:
+    """The take calibrated again with the floor's pitch (core.capture.floor_pitch_of_take) where
+    the floor is sure of it (FLOOR_PITCH_MOST_SIGMA_DEG): as estimated with tilt "estimate", else
+    (auto) level where level explains it better (level_or_tilted); None, with a note saying why,
+    where it is not sure. The roll stays the limb-plane fit's."""
+    from .capture import floor_pitch_of_take    # core.capture builds on this module
+    found = floor_pitch_of_take(take, calibration, keypoints, template)
+    if found is None or found.runs < FLOOR_MIN_RUNS or found.sigma_deg > FLOOR_PITCH_MOST_SIGMA_DEG:
+        why = "too few contacts" if found is None or found.runs < FLOOR_MIN_RUNS else \
+            f"its pitch {found.pitch_deg:+.1f} deg is unsure (+-{found.sigma_deg:.1f})"
+        notes.append(f"no sensor held in the canonical poses anchors the pitch, and the floor cannot check it "
+                     f"({why}): the limb-plane fit's stands")
+        return None
+    sigma = float(np.hypot(found.sigma_deg, FLOOR_TILT_ERROR_DEG))
+    tilted = tilt_mode == "estimate" or abs(found.pitch_deg) > level_or_tilted(sigma, TILT_PRIOR_DEG[0])
+    pitch = found.pitch_deg if tilted else 0.0
+    notes.append(f"no sensor held in the canonical poses anchors the pitch: the floor under the feet's "
+                 f"{found.runs} contacts gives {found.pitch_deg:+.1f} +- {sigma:.1f} deg (used: {pitch:+.1f}; the "
+                 f"limb-plane fit's was {calibration.pitch_deg:+.1f})")
+    roll_sigma = calibration.tilt_sigma_deg[1] if calibration.tilt_sigma_deg else 0.0
+    again = calibrate_take(take, calibration.apose_frame, calibration.tpose_frame, calibration.yaw_deg,
+                           window=window, offset=calibration.offset_s, roll_deg=calibration.roll_deg, body=template,
+                           keypoints=keypoints, floor=False, floor_tilt=(pitch, (sigma, roll_sigma)))
+    again.notes = notes + [n for n in again.notes[1:] if n not in notes]
+    return again
 
 
 def _held_canonically(calibration: Calibration, site: str) -> bool:

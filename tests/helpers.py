@@ -128,12 +128,14 @@ def tilted_camera(pitch_deg, roll_deg, distance, target_height):
 
 def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30.0, imu_rate=60.0,
                    seconds=8.0, noise_px=0.0, give_tilt=False, distance=4.0, tilt_mode="estimate",
-                   marker_set="blazepose33", motion_scale=1.0):
+                   marker_set="blazepose33", motion_scale=1.0, stepping=False):
     """A take folder (projected keypoints, generic-CSV IMU log, offset 0) whose calibration
     poses are held imperfectly (held_pose_deviations) under a pitched and rolled camera,
     followed by `seconds` of smooth random limb motion with the performer moving about.
     marker_set: the keypoints' layout (blazepose33, body25, coco18); motion_scale scales the
-    limbs' swings (a dance's limbs sweep less of the view than 1.0's). Returns the truth
+    limbs' swings (a dance's limbs sweep less of the view than 1.0's). stepping: the legs step
+    in place, each foot planted on the floor half of each second, while the performer moves
+    1.5 m towards and away from the camera (a floor to stand on). Returns the truth
     (R_i2c, R_s2b, pitch, roll, camera-frame joints per video frame, the first dance frame)."""
     import json
     from pathlib import Path
@@ -155,8 +157,9 @@ def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30
     for p, dev in held.items():
         for j, R in dev.items():
             poses[p][j] = R @ poses[p][j]
-    moving = [JOINT_INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_hip",
-                                       "right_hip", "left_knee", "right_knee", "spine1", "spine2")]
+    legs = ("left_hip", "right_hip", "left_knee", "right_knee")
+    moving = [JOINT_INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "spine1",
+                                       "spine2") + (() if stepping else legs)]
     freqs = rng.uniform(0.2, 0.9, size=(len(moving), 3))
     phases = rng.uniform(0, 2 * np.pi, size=(len(moving), 3))
     amps = motion_scale * rng.uniform(0.3, 1.0, size=(len(moving), 3))
@@ -181,6 +184,11 @@ def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30
                     local[k, j] = axis_angle_to_matrix(aa[i]) @ poses["tpose"][j]
                 local[k, 0] = axis_rotation(1, 0.6 * np.sin(0.5 * u))
                 trans[k] = [0.8 * np.sin(0.4 * u), 0.0, 0.8 * np.sin(0.3 * u)]
+                if stepping:
+                    for side, lift in (("left", max(0.0, np.sin(2 * np.pi * u))), ("right", max(0.0, -np.sin(2 * np.pi * u)))):
+                        local[k, JOINT_INDEX[f"{side}_hip"]] = axis_rotation(0, -0.6 * lift)
+                        local[k, JOINT_INDEX[f"{side}_knee"]] = axis_rotation(0, 1.2 * lift)
+                    trans[k] = [0.2 * np.sin(0.3 * u), 0.0, 0.75 * np.sin(0.4 * u)]
         return forward_kinematics(local, template.rest_joints, trans)
 
     pelvis_height = template.rest_joints[0, 1]

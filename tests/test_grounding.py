@@ -2,7 +2,7 @@
 import numpy as np
 
 from core.calibration import camera_up
-from core.grounding import find_ground, sole_clearance, sole_heights
+from core.grounding import find_ground, floor_pitch, runs, sole_clearance, sole_heights
 from core.kinematics import forward_kinematics
 from core.metrics import contact_scores, floor_penetration, foot_skating
 from core.rotations import axis_angle_to_matrix
@@ -45,6 +45,43 @@ def test_the_floor_and_camera_height_are_found_under_a_tilted_camera(template):
     assert abs((world - J).mean((0, 1))[1]) < 0.01                           # ... across the floor only
     assert floor_penetration(world, clearance) < 1.0
     np.testing.assert_allclose(ground.up, camera_up(8.0, 0.0))
+
+
+def _travelling_in_depth(template, pitch_deg=8.0, height=1.4, depth_error=0.03, seed=1):
+    """The walk in place carried from 2.5 to 5 m away from a tilted camera, in the camera's
+    frame, each frame's depth off by a factor shared by each quarter second (the root's depth
+    errors are correlated in time); the feet's true contacts."""
+    J, fps, clearance = _walk_in_place(template, frames=360)
+    J = J + np.linspace(1.0, -1.5, len(J))[:, None, None] * [0.0, 0.0, 1.0]
+    cam = _to_camera(J, pitch_deg, height)
+    blocks = np.random.default_rng(seed).normal(1.0, depth_error, len(J) // 15 + 1)
+    cam = cam * np.repeat(blocks, 15)[:len(J), None, None]         # along each point's ray
+    contacts = sole_heights(J, np.array([0.0, 1.0, 0.0]), clearance) < 0.01
+    return cam, contacts, clearance
+
+
+def test_the_floor_gives_the_camera_pitch_whatever_pitch_the_search_starts_from(template):
+    cam, contacts, clearance = _travelling_in_depth(template, pitch_deg=8.0)
+    for start in (0.0, 15.0):
+        found = floor_pitch(cam, contacts, clearance, start, 0.0)
+        assert abs(found.pitch_deg - 8.0) < 0.5, found
+        assert 0.0 < found.sigma_deg < 1.0 and found.runs == len(runs(contacts[:, 0])) + len(runs(contacts[:, 1])) > 10
+        assert abs(found.camera_height - 1.4) < 0.1 and found.depth_spread > 1.5, found
+    # a depth error common to the take scales the floor; it does not turn it (only the robust
+    # loss's fixed scale in metres reads it differently)
+    scaled = floor_pitch(cam * 1.15, contacts, clearance, 0.0, 0.0)
+    assert abs(scaled.pitch_deg - found.pitch_deg) < 0.1 and abs(scaled.camera_height - 1.15 * found.camera_height) < 0.02
+
+
+def test_the_floor_is_unsure_of_the_pitch_where_depth_errors_are_large(template):
+    cam, contacts, clearance = _travelling_in_depth(template, depth_error=0.15)
+    sure = floor_pitch(*_travelling_in_depth(template, depth_error=0.03), 0.0, 0.0)
+    unsure = floor_pitch(cam, contacts, clearance, 0.0, 0.0)
+    assert unsure.sigma_deg > 3 * sure.sigma_deg, (sure, unsure)
+    a, b = runs(contacts[:, 0])[0]
+    one_run = np.zeros_like(contacts)
+    one_run[a:b, 0] = True
+    assert floor_pitch(cam, one_run, clearance, 0.0, 0.0) is None
 
 
 def test_contacts_are_the_planted_frames(template):

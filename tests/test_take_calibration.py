@@ -166,3 +166,32 @@ def test_frames_with_left_and_right_swapped_are_found_and_fitted_exchanged(tmp_p
     found = int(re.findall(r"(\d+) frames fitted with their left and right keypoints exchanged",
                            " ".join(result.notes))[0])
     assert found == pytest.approx(swapped.sum(), abs=3)
+
+
+def test_without_a_canonical_hold_the_floor_under_the_steps_gives_the_pitch(tmp_path, template):
+    """Every limb held off the canonical poses leaves nothing to anchor the limb-plane fit's
+    pitch (on rendered takes it strayed 3-8 degrees); the performer steps about on a floor, and
+    the plane under the network's planted feet gives the camera's pitch instead, kept in
+    calibration.json with its source."""
+    truth = deviating_take(tmp_path / "take", template, 8.0, 0.0, seed=0, noise_px=1.0, tilt_mode="auto",
+                           stepping=True, seconds=10.0, motion_scale=0.3)
+    result = calibrate_take(load_take(tmp_path / "take"))
+    c = result.calibration
+    assert c.held_canonically == () and c.tilt_source == "floor"
+    assert c.pitch_deg == pytest.approx(8.0, abs=2.0)
+    assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < 2.0
+    note = [n for n in result.notes if "the floor under the feet's" in n]
+    assert len(note) == 1 and "the limb-plane fit's was" in note[0], result.notes
+    saved = calib.load_calibration(tmp_path / "take" / "calibration.json")
+    assert saved.tilt_source == "floor" and saved.held_canonically == () and saved.pitch_deg == c.pitch_deg
+    assert saved.tilt_sigma_deg[0] >= 1.5                  # the floor's bias term at least
+    unchecked = calibrate_take(load_take(tmp_path / "take"), floor=False).calibration
+    assert unchecked.tilt_source == "estimated"
+
+
+def test_a_canonical_hold_anchors_the_pitch_and_the_floor_is_not_asked(tmp_path, template):
+    deviating_take(tmp_path / "take", template, 8.0, 0.0, seed=1, noise_px=1.0, tilt_mode="auto", stepping=True)
+    result = calibrate_take(load_take(tmp_path / "take"))
+    assert result.calibration.held_canonically == ("right_lower_leg",)
+    assert result.calibration.tilt_source == "estimated"
+    assert not any("floor" in n for n in result.notes)
