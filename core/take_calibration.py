@@ -231,6 +231,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     given = numbers or tilt_mode == "level"
     tilt = (float(pitch_deg or 0.0), float(roll_deg or 0.0)) if given else None
     source, sigma = ("given" if numbers else "level"), None
+    fit_pitch = None                   # (estimate, sigma) of the limb-plane fit's pitch, where it made one
     if floor_tilt is not None:
         source, sigma = "floor", tuple(float(v) for v in floor_tilt[1])
     first = two_frame(*(tilt or (0.0, 0.0)), source)
@@ -244,6 +245,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
         # it stands out of the combined uncertainty; otherwise the camera is level about it.
         sigma = tuple(float(np.hypot(s, e)) for s, e in zip(fit.sigma_deg[:2], DETECTOR_TILT_ERROR_DEG))
         estimate = (fit.pitch_deg, fit.roll_deg)
+        fit_pitch = (estimate[0], sigma[0])
         tilt = estimate if tilt_mode == "estimate" else \
             tuple(v if abs(v) > level_or_tilted(s, p) else 0.0 for v, s, p in zip(estimate, sigma, TILT_PRIOR_DEG))
         source = "estimated" if any(tilt) else "level"
@@ -294,7 +296,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     result.offset_s = float(offset)
     result.held_canonically = tuple(s for s in sites.names if _held_canonically(first, s))
     if floor and not given and not result.held_canonically:
-        checked = floor_checked(take, result, (kp, source), template, window, tilt_mode, notes)
+        checked = floor_checked(take, result, fit_pitch, (kp, source), template, window, tilt_mode, notes)
         if checked is not None:
             checked.sync = sync
             return checked
@@ -303,12 +305,15 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     return TakeCalibration(result, float(offset), sync, notes)
 
 
-def floor_checked(take: Take, calibration: Calibration, keypoints: tuple[Keypoints, str], template, window: int,
-                  tilt_mode: str, notes: list[str]) -> TakeCalibration | None:
+def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, float] | None,
+                  keypoints: tuple[Keypoints, str], template, window: int, tilt_mode: str,
+                  notes: list[str]) -> TakeCalibration | None:
     """The take calibrated again with the floor's pitch (core.capture.floor_pitch_of_take) where
-    the floor is sure of it (FLOOR_PITCH_MOST_SIGMA_DEG): as estimated with tilt "estimate", else
-    (auto) level where level explains it better (level_or_tilted); None, with a note saying why,
-    where it is not sure. The roll stays the limb-plane fit's."""
+    the floor is sure of it (FLOOR_PITCH_MOST_SIGMA_DEG), weighed with the limb-plane fit's
+    estimate fit_pitch (estimate, sigma; their errors have different causes: the keypoints' bias
+    through the free limbs, the depth through the floor) by their variances: as that with tilt
+    "estimate", else (auto) level where level explains it better (level_or_tilted). None, with a
+    note saying why, where the floor is not sure. The roll stays the limb-plane fit's."""
     from .capture import floor_pitch_of_take    # core.capture builds on this module
     found = floor_pitch_of_take(take, calibration, keypoints, template)
     if found is None or found.runs < FLOOR_MIN_RUNS or found.sigma_deg > FLOOR_PITCH_MOST_SIGMA_DEG:
@@ -317,12 +322,18 @@ def floor_checked(take: Take, calibration: Calibration, keypoints: tuple[Keypoin
         notes.append(f"no sensor held in the canonical poses anchors the pitch, and the floor cannot check it "
                      f"({why}): the limb-plane fit's stands")
         return None
-    sigma = float(np.hypot(found.sigma_deg, FLOOR_TILT_ERROR_DEG))
-    tilted = tilt_mode == "estimate" or abs(found.pitch_deg) > level_or_tilted(sigma, TILT_PRIOR_DEG[0])
-    pitch = found.pitch_deg if tilted else 0.0
+    floor_sigma = float(np.hypot(found.sigma_deg, FLOOR_TILT_ERROR_DEG))
+    estimates = [(found.pitch_deg, floor_sigma)] + ([fit_pitch] if fit_pitch is not None else [])
+    weights = np.array([1.0 / s ** 2 for _, s in estimates])
+    both = float(weights @ [p for p, _ in estimates] / weights.sum())
+    sigma = float(1.0 / np.sqrt(weights.sum()))
+    tilted = tilt_mode == "estimate" or abs(both) > level_or_tilted(sigma, TILT_PRIOR_DEG[0])
+    pitch = both if tilted else 0.0
+    fit_text = "" if fit_pitch is None else \
+        f"; with the limb-plane fit's {fit_pitch[0]:+.1f} +- {fit_pitch[1]:.1f}: {both:+.1f} +- {sigma:.1f}"
     notes.append(f"no sensor held in the canonical poses anchors the pitch: the floor under the feet's "
-                 f"{found.runs} contacts gives {found.pitch_deg:+.1f} +- {sigma:.1f} deg (used: {pitch:+.1f}; the "
-                 f"limb-plane fit's was {calibration.pitch_deg:+.1f})")
+                 f"{found.runs} contacts gives {found.pitch_deg:+.1f} +- {floor_sigma:.1f} deg{fit_text} "
+                 f"(used: {pitch:+.1f})")
     roll_sigma = calibration.tilt_sigma_deg[1] if calibration.tilt_sigma_deg else 0.0
     again = calibrate_take(take, calibration.apose_frame, calibration.tpose_frame, calibration.yaw_deg,
                            window=window, offset=calibration.offset_s, roll_deg=calibration.roll_deg, body=template,

@@ -181,7 +181,7 @@ def test_without_a_canonical_hold_the_floor_under_the_steps_gives_the_pitch(tmp_
     assert c.pitch_deg == pytest.approx(8.0, abs=2.0)
     assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < 2.0
     note = [n for n in result.notes if "the floor under the feet's" in n]
-    assert len(note) == 1 and "the limb-plane fit's was" in note[0], result.notes
+    assert len(note) == 1 and "with the limb-plane fit's" in note[0], result.notes
     saved = calib.load_calibration(tmp_path / "take" / "calibration.json")
     assert saved.tilt_source == "floor" and saved.held_canonically == () and saved.pitch_deg == c.pitch_deg
     assert saved.tilt_sigma_deg[0] >= 1.5                  # the floor's bias term at least
