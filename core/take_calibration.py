@@ -47,9 +47,10 @@ TRUSTED_FIT_DEVIATION_DEG = 3.0
 HELD_LIMB_PRIOR_DEG = 0.3
 # Where no sensor was held in the canonical poses, the pitch comes from the floor under the
 # feet's contacts (core.grounding.floor_pitch) when at least FLOOR_MIN_RUNS contact runs give it
-# within FLOOR_PITCH_MOST_SIGMA_DEG (bootstrap); on twelve rendered takes those within it were
-# 0.1-3.0 deg off, those beyond 4-8 deg off (docs/calibration_evaluation.md). FLOOR_TILT_ERROR_DEG:
-# the bias beyond the bootstrap's spread (depth error that grows with distance turns the floor).
+# within FLOOR_PITCH_MOST_SIGMA_DEG (bootstrap), weighed with the limb-plane fit's estimate. On 13
+# rendered takes the floor alone was 0.4-2.3 deg off where its spread was within that, 5-18 deg
+# where it was not (docs/calibration_evaluation.md). FLOOR_TILT_ERROR_DEG: the bias beyond the
+# bootstrap's spread (depth error that grows with distance turns the floor).
 FLOOR_MIN_RUNS = 6
 FLOOR_PITCH_MOST_SIGMA_DEG = 2.0
 FLOOR_TILT_ERROR_DEG = 1.5
@@ -231,9 +232,9 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     given = numbers or tilt_mode == "level"
     tilt = (float(pitch_deg or 0.0), float(roll_deg or 0.0)) if given else None
     source, sigma = ("given" if numbers else "level"), None
-    fit_pitch = None                   # (estimate, sigma) of the limb-plane fit's pitch, where it made one
     if floor_tilt is not None:
         source, sigma = "floor", tuple(float(v) for v in floor_tilt[1])
+    fit_pitch = None                   # (estimate, sigma) of the limb-plane fit's pitch, where it made one
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
@@ -317,7 +318,7 @@ def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, 
     from .capture import floor_pitch_of_take    # core.capture builds on this module
     found = floor_pitch_of_take(take, calibration, keypoints, template)
     if found is None or found.runs < FLOOR_MIN_RUNS or found.sigma_deg > FLOOR_PITCH_MOST_SIGMA_DEG:
-        why = "too few contacts" if found is None or found.runs < FLOOR_MIN_RUNS else \
+        why = "too few planted steps" if found is None or found.runs < FLOOR_MIN_RUNS else \
             f"its pitch {found.pitch_deg:+.1f} deg is unsure (+-{found.sigma_deg:.1f})"
         notes.append(f"no sensor held in the canonical poses anchors the pitch, and the floor cannot check it "
                      f"({why}): the limb-plane fit's stands")
@@ -332,7 +333,8 @@ def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, 
     fit_text = "" if fit_pitch is None else \
         f"; with the limb-plane fit's {fit_pitch[0]:+.1f} +- {fit_pitch[1]:.1f}: {both:+.1f} +- {sigma:.1f}"
     notes.append(f"no sensor held in the canonical poses anchors the pitch: the floor under the feet's "
-                 f"{found.runs} contacts gives {found.pitch_deg:+.1f} +- {floor_sigma:.1f} deg{fit_text} "
+                 f"{found.runs} planted steps ({found.depth_spread:.1f} m apart in depth) gives {found.pitch_deg:+.1f} "
+                 f"+- {floor_sigma:.1f} deg{fit_text} "
                  f"(used: {pitch:+.1f})")
     roll_sigma = calibration.tilt_sigma_deg[1] if calibration.tilt_sigma_deg else 0.0
     again = calibrate_take(take, calibration.apose_frame, calibration.tpose_frame, calibration.yaw_deg,
