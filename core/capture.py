@@ -26,11 +26,12 @@ from functools import cached_property
 import numpy as np
 
 from .acceleration import padded_second_difference, span_frames
-from .calibration import Calibration, camera_from_world_tilt, load_calibration
+from .calibration import Calibration, camera_from_world_tilt, camera_up, load_calibration
 from .camera import Intrinsics, turned_view
 from .errors import InputError
 from .features import assemble
-from .grounding import FloorPitch, Ground, ankle_acceleration, contact_targets, find_ground, floor_pitch, sole_clearance
+from .grounding import (FloorPitch, Ground, ankle_acceleration, contact_targets, feet_seen, find_ground, floor_pitch,
+                        sole_clearance, soles_on_floor)
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES
 from .keypoints import Keypoints, remap_keypoints
@@ -285,20 +286,20 @@ def floor_pitch_of_take(take: Take, calibration: Calibration, keypoints: tuple[K
                         net: HybridCapNetwork | None = None) -> FloorPitch | None:
     """The camera's pitch from the floor under the network's motion (core.grounding.floor_pitch):
     the shipped network and the pelvis track on the take calibrated as `calibration` says, the
-    contacts found along that calibration's up and then, once, along the floor's. For
-    core.take_calibration, where no limb anchors the limb-plane fit's pitch."""
+    soles on the floor (core.grounding.soles_on_floor, the feet the camera sees) found along that
+    calibration's up and then, once, along the floor's. For core.take_calibration, where no limb
+    anchors the limb-plane fit's pitch."""
     net = net or HybridCapNetwork(NETWORK_PATH)
     kp = network_keypoints(take, keypoints[0], net.marker_set, [])
     inputs = inputs_on_frames(take, kp, body, calibration, [])
     out = run_network(net, inputs)
     joints = (out.fk_joints + solve_pelvis(out, inputs)[:, None]) @ inputs.view.T      # the camera's frame
     clearance = sole_clearance(body.rest_joints, getattr(body, "vertices", None))
-    ankle = inputs.ankle_acceleration
+    seen = feet_seen(kp.confidence * kp.inside, body.marker_set(kp.marker_set).joints)
     pitch, found = calibration.pitch_deg, None
     for _ in range(2):
-        ground = find_ground(joints, inputs.fps, body.rest_joints, getattr(body, "vertices", None), pitch,
-                             calibration.roll_deg, ankle)
-        found = floor_pitch(joints, ground.contacts, clearance, pitch, calibration.roll_deg)
+        on = soles_on_floor(joints, inputs.fps, camera_up(pitch, calibration.roll_deg), clearance, seen)
+        found = floor_pitch(joints, on, clearance, pitch, calibration.roll_deg)
         if found is None:
             return None
         pitch = found.pitch_deg

@@ -161,6 +161,38 @@ def contact_targets(joints: np.ndarray, ground: Ground, clearance: np.ndarray) -
     return out
 
 
+# The soles the floor's plane is fitted to (soles_on_floor): looser than a contact, since a foot
+# that slides or pivots on the floor is still on it, but only where the camera sees the foot (a
+# foot out of the picture is the network's guess).
+FLOOR_FIT_SPEED = 1.0          # m/s across the floor
+SEEN_CONFIDENCE = 0.5
+
+
+def soles_on_floor(joints: np.ndarray, fps: float, up: np.ndarray, clearance: np.ndarray,
+                   seen: np.ndarray) -> np.ndarray:
+    """(F, 2) where each foot is on the floor for fitting its plane: seen (F, 2), its sole within
+    CONTACT_HEIGHT of the floor (FLOOR_PERCENTILE of the lower sole along `up`) and slower than
+    FLOOR_FIT_SPEED, in runs of at least MIN_CONTACT_FRAMES."""
+    h = sole_heights(joints, up, clearance)
+    floor = np.percentile(h.min(1), FLOOR_PERCENTILE)
+    on = seen & (h - floor < CONTACT_HEIGHT) & (foot_speed(joints, up, fps) < FLOOR_FIT_SPEED)
+    for k in range(2):
+        for a, b in runs(on[:, k]):
+            if b - a < MIN_CONTACT_FRAMES:
+                on[a:b, k] = False
+    return on
+
+
+def feet_seen(confidence: np.ndarray, marker_joints: np.ndarray) -> np.ndarray:
+    """(F, M) keypoint confidences and (M,) the joint each keypoint moves with -> (F, 2) whether
+    every keypoint on each foot (its ankle and ball) is seen with SEEN_CONFIDENCE."""
+    out = np.zeros((len(confidence), 2), bool)
+    for k, joints in enumerate(FOOT_JOINTS):
+        on_foot = np.isin(marker_joints, joints)
+        out[:, k] = on_foot.any() and (confidence[:, on_foot] >= SEEN_CONFIDENCE).all(1)
+    return out
+
+
 # The floor's pitch (floor_pitch): a block bootstrap over the contact runs (a run's frames
 # share their depth error, so frames are not independent draws), with a fixed seed so a take
 # always gives the same answer.

@@ -2,7 +2,7 @@
 import numpy as np
 
 from core.calibration import camera_up
-from core.grounding import find_ground, floor_pitch, runs, sole_clearance, sole_heights
+from core.grounding import feet_seen, find_ground, floor_pitch, runs, sole_clearance, sole_heights, soles_on_floor
 from core.kinematics import forward_kinematics
 from core.metrics import contact_scores, floor_penetration, foot_skating
 from core.rotations import axis_angle_to_matrix
@@ -168,3 +168,26 @@ def test_the_ankle_cue_is_masked_exactly_where_its_difference_reads_an_unobserve
             x = np.where(observed, rng.normal(size=F), np.nan)
             expected = np.isfinite(padded_second_difference(x, 30.0, n)) if F > 2 * n else np.zeros(F, bool)
             np.testing.assert_array_equal(_difference_seen(observed, n), expected, err_msg=f"F={F} n={n}")
+
+
+def test_the_floor_is_fitted_to_the_seen_soles_near_it_sliding_or_not(template):
+    J, fps, clearance = _walk_in_place(template, frames=120)
+    J = J + np.linspace(0.0, 1.2, len(J))[:, None, None] * [1.0, 0.0, 0.0]     # sliding sideways, 0.6 m/s
+    cam = _to_camera(J, 5.0, 1.4)
+    seen = np.ones((len(J), 2), bool)
+    planted = sole_heights(J, np.array([0.0, 1.0, 0.0]), clearance) < 0.01
+    on = soles_on_floor(cam, fps, camera_up(5.0, 0.0), clearance, seen)
+    precision, recall = contact_scores(on, planted)
+    assert recall > 90 and precision > 75, (precision, recall)
+    assert not find_ground(cam, fps, template.rest_joints, template.vertices, 5.0).contacts.any()  # too fast to plant
+    seen[:60, 0] = False                                       # the left foot out of the picture
+    assert not soles_on_floor(cam, fps, camera_up(5.0, 0.0), clearance, seen)[:60, 0].any()
+
+
+def test_a_foot_is_seen_only_where_every_keypoint_on_it_is():
+    joints = np.array([JOINT_INDEX[n] for n in ("left_ankle", "left_ankle", "left_foot", "right_ankle", "right_foot",
+                                                 "left_knee")])
+    conf = np.array([[0.9, 0.9, 0.9, 0.9, 0.9, 0.0],
+                     [0.9, 0.2, 0.9, 0.9, 0.9, 0.9],
+                     [0.9, 0.9, 0.9, 0.0, 0.9, 0.9]])
+    np.testing.assert_array_equal(feet_seen(conf, joints), [[True, True], [False, True], [True, False]])

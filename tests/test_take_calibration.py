@@ -171,8 +171,8 @@ def test_frames_with_left_and_right_swapped_are_found_and_fitted_exchanged(tmp_p
 def test_without_a_canonical_hold_the_floor_under_the_steps_gives_the_pitch(tmp_path, template):
     """Every limb held off the canonical poses leaves nothing to anchor the limb-plane fit's
     pitch (on rendered takes it strayed 3-8 degrees); the performer steps about on a floor, and
-    the plane under the network's planted feet gives the camera's pitch instead, kept in
-    calibration.json with its source."""
+    the plane under the network's feet, weighed with the fit's estimate, gives the camera's
+    pitch, kept in calibration.json with its source."""
     truth = deviating_take(tmp_path / "take", template, 8.0, 0.0, seed=0, noise_px=1.0, tilt_mode="auto",
                            stepping=True, seconds=10.0, motion_scale=0.3)
     result = calibrate_take(load_take(tmp_path / "take"))
@@ -184,7 +184,8 @@ def test_without_a_canonical_hold_the_floor_under_the_steps_gives_the_pitch(tmp_
     assert len(note) == 1 and "with the limb-plane fit's" in note[0], result.notes
     saved = calib.load_calibration(tmp_path / "take" / "calibration.json")
     assert saved.tilt_source == "floor" and saved.held_canonically == () and saved.pitch_deg == c.pitch_deg
-    assert saved.tilt_sigma_deg[0] >= 1.5                  # the floor's bias term at least
+    # weighed with the limb-plane fit's estimate: surer than the floor's 1.5 degrees of bias alone
+    assert 0.5 < saved.tilt_sigma_deg[0] < 1.5
     unchecked = calibrate_take(load_take(tmp_path / "take"), floor=False).calibration
     assert unchecked.tilt_source == "estimated"
 
