@@ -318,7 +318,7 @@ def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, 
     from .capture import floor_pitch_of_take    # core.capture builds on this module
     found = floor_pitch_of_take(take, calibration, keypoints, template)
     if found is None or found.runs < FLOOR_MIN_RUNS or found.sigma_deg > FLOOR_PITCH_MOST_SIGMA_DEG:
-        why = "too few planted steps" if found is None or found.runs < FLOOR_MIN_RUNS else \
+        why = "too few stretches of the feet on it" if found is None or found.runs < FLOOR_MIN_RUNS else \
             f"its pitch {found.pitch_deg:+.1f} deg is unsure (+-{found.sigma_deg:.1f})"
         notes.append(f"no sensor held in the canonical poses anchors the pitch, and the floor cannot check it "
                      f"({why}): the limb-plane fit's stands")
@@ -332,9 +332,9 @@ def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, 
     pitch = both if tilted else 0.0
     fit_text = "" if fit_pitch is None else \
         f"; with the limb-plane fit's {fit_pitch[0]:+.1f} +- {fit_pitch[1]:.1f}: {both:+.1f} +- {sigma:.1f}"
-    notes.append(f"no sensor held in the canonical poses anchors the pitch: the floor under the feet's "
-                 f"{found.runs} planted steps ({found.depth_spread:.1f} m apart in depth) gives {found.pitch_deg:+.1f} "
-                 f"+- {floor_sigma:.1f} deg{fit_text} "
+    notes.append(f"no sensor held in the canonical poses anchors the pitch: the floor under the feet the camera "
+                 f"sees ({found.runs} stretches on it, {found.depth_spread:.1f} m apart in depth) gives "
+                 f"{found.pitch_deg:+.1f} +- {floor_sigma:.1f} deg{fit_text} "
                  f"(used: {pitch:+.1f})")
     roll_sigma = calibration.tilt_sigma_deg[1] if calibration.tilt_sigma_deg else 0.0
     again = calibrate_take(take, calibration.apose_frame, calibration.tpose_frame, calibration.yaw_deg,

@@ -180,7 +180,7 @@ def test_without_a_canonical_hold_the_floor_under_the_steps_gives_the_pitch(tmp_
     assert c.held_canonically == () and c.tilt_source == "floor"
     assert c.pitch_deg == pytest.approx(8.0, abs=2.0)
     assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < 2.0
-    note = [n for n in result.notes if "the floor under the feet's" in n]
+    note = [n for n in result.notes if "the floor under the feet the camera sees" in n]
     assert len(note) == 1 and "with the limb-plane fit's" in note[0], result.notes
     saved = calib.load_calibration(tmp_path / "take" / "calibration.json")
     assert saved.tilt_source == "floor" and saved.held_canonically == () and saved.pitch_deg == c.pitch_deg
