@@ -33,7 +33,7 @@ from .features import assemble
 from .grounding import (FloorPitch, Ground, ankle_acceleration, contact_targets, feet_seen, find_ground, floor_pitch,
                         sole_clearance, soles_on_floor)
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
-from .imu_sites import SITE_NAMES
+from .imu_sites import SITE_NAMES, subset
 from .keypoints import Keypoints, remap_keypoints
 from .kinematics import attached_points
 from .markers import MARKER_SETS
@@ -288,11 +288,15 @@ def floor_pitch_of_take(take: Take, calibration: Calibration, keypoints: tuple[K
     the shipped network and the pelvis track on the take calibrated as `calibration` says, the
     soles on the floor (core.grounding.soles_on_floor, the feet the camera sees) found along that
     calibration's up and then, once, along the floor's. For core.take_calibration, where no limb
-    anchors the limb-plane fit's pitch."""
+    anchors the limb-plane fit's pitch. None where the take lacks the network's IMUs or the feet
+    are never on the floor in two stretches."""
     net = net or HybridCapNetwork(NETWORK_PATH)
     kp = network_keypoints(take, keypoints[0], net.marker_set, [])
     inputs = inputs_on_frames(take, kp, body, calibration, [])
-    out = run_network(net, inputs)
+    sites = subset(str(net.num_imus))           # the IMUs the network was trained with
+    if not set(sites) <= set(inputs.sites):
+        return None
+    out = net.run(inputs.features(sites), body.rest_joints)[0]
     joints = (out.fk_joints + solve_pelvis(out, inputs)[:, None]) @ inputs.view.T      # the camera's frame
     clearance = sole_clearance(body.rest_joints, getattr(body, "vertices", None))
     seen = feet_seen(kp.confidence * kp.inside, body.marker_set(kp.marker_set).joints)

@@ -11,6 +11,7 @@ from .detector import DETECTOR_ID, Progress, detect_cached
 from .errors import InputError
 from .held_pose import estimate_held_pose
 from .imu_resample import frames_from_recording, resolve_mapping
+from .imu_sites import DEFAULT_SUBSET, subset
 from .keypoints import Keypoints, load_keypoints
 from .limb_planes import LimbPlaneFit, fit_limb_planes
 from .openpose import read_openpose_folder
@@ -316,9 +317,11 @@ def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, 
     "estimate", else (auto) level where level explains it better (level_or_tilted). None, with a
     note saying why, where the floor is not sure. The roll stays the limb-plane fit's."""
     from .capture import floor_pitch_of_take    # core.capture builds on this module
-    found = floor_pitch_of_take(take, calibration, keypoints, template)
+    lacking = [site for site in subset(DEFAULT_SUBSET) if site not in take.sites]
+    found = None if lacking else floor_pitch_of_take(take, calibration, keypoints, template)
     if found is None or found.runs < FLOOR_MIN_RUNS or found.sigma_deg > FLOOR_PITCH_MOST_SIGMA_DEG:
-        why = "too few stretches of the feet on it" if found is None or found.runs < FLOOR_MIN_RUNS else \
+        why = f"the shipped network also reads {', '.join(lacking)}" if lacking else \
+            "too few stretches of the feet on it" if found is None or found.runs < FLOOR_MIN_RUNS else \
             f"its pitch {found.pitch_deg:+.1f} deg is unsure (+-{found.sigma_deg:.1f})"
         notes.append(f"no sensor held in the canonical poses anchors the pitch, and the floor cannot check it "
                      f"({why}): the limb-plane fit's stands")

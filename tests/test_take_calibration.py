@@ -196,3 +196,14 @@ def test_a_canonical_hold_anchors_the_pitch_and_the_floor_is_not_asked(tmp_path,
     assert result.calibration.held_canonically == ("right_lower_leg",)
     assert result.calibration.tilt_source == "estimated"
     assert not any("floor" in n for n in result.notes)
+
+
+def test_a_take_without_the_networks_imus_keeps_the_fits_pitch_and_says_why(tmp_path, template):
+    import json
+    deviating_take(tmp_path / "take", template, 8.0, 0.0, seed=0, noise_px=1.0, tilt_mode="auto", stepping=True)
+    spec = json.loads((tmp_path / "take" / "take.json").read_text())
+    (tmp_path / "take" / "take.json").write_text(json.dumps(spec | {"imu_set": "2"}))
+    result = calibrate_take(load_take(tmp_path / "take"))
+    assert result.calibration.tilt_source != "floor"
+    assert any("the floor cannot check it (the shipped network also reads right_lower_arm, left_lower_leg)" in n
+               for n in result.notes), result.notes
