@@ -158,8 +158,9 @@ def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30
         for j, R in dev.items():
             poses[p][j] = R @ poses[p][j]
     legs = ("left_hip", "right_hip", "left_knee", "right_knee")
-    moving = [JOINT_INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "spine1",
-                                       "spine2") + (() if stepping else legs)]
+    moving = [JOINT_INDEX[n] for n in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_hip",
+                                       "right_hip", "left_knee", "right_knee", "spine1", "spine2")
+              if not (stepping and n in legs)]
     freqs = rng.uniform(0.2, 0.9, size=(len(moving), 3))
     phases = rng.uniform(0, 2 * np.pi, size=(len(moving), 3))
     amps = motion_scale * rng.uniform(0.3, 1.0, size=(len(moving), 3))
