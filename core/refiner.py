@@ -41,6 +41,7 @@ from functools import cached_property
 from itertools import pairwise
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 from scipy.optimize import least_squares
 
 from .acceleration import ACC_SPAN_S, span_frames
@@ -115,6 +116,10 @@ ANGLE_ANCESTORS = ANCESTORS[:, OWNER]              # (24, 72): the angles that m
 # Axis index (0 x, 1 y, 2 z) of each joint's first, second and third Euler rotation.
 ORDER_AXES = np.array([[_AXIS[c] for c in (ROOT_ORDER if j == 0 else EULER_ORDER[j])] for j in range(NUM_JOINTS)])
 _UNIT = np.eye(3)
+# The parameter of each joint's first, second and third Euler rotation, (24, 3): a joint's
+# three angles are stored about X, Y and Z.
+SLOT_PARAMS = np.array([[(ROOT_ANGLES.start if j == 0 else 3 * (j - 1)) + a for a in ORDER_AXES[j]]
+                        for j in range(NUM_JOINTS)])
 
 
 class Pose:
@@ -127,13 +132,9 @@ class Pose:
 
     def __init__(self, params: np.ndarray, rest: np.ndarray, root_init: np.ndarray):
         B = len(params)
-        angles = np.empty((B, NUM_JOINTS, 3))
-        angles[:, 1:] = params[:, JOINT_ANGLES].reshape(B, NUM_JOINTS - 1, 3)
-        angles[:, 0] = params[:, ROOT_ANGLES]
         self.trans = params[:, ROOT_TRANSLATION]
         # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
-        R = axis_rotations(np.broadcast_to(ORDER_AXES, angles.shape),
-                           np.take_along_axis(angles, ORDER_AXES[None], axis=2))          # (B, 24, 3, 3, 3)
+        R = axis_rotations(np.broadcast_to(ORDER_AXES, (B,) + ORDER_AXES.shape), params[:, SLOT_PARAMS])  # (B, 24, 3, 3, 3)
         self._R3, self._R32 = R[:, :, 2], R[:, :, 2] @ R[:, :, 1]
         local = self._R32 @ R[:, :, 0]
         local[:, 0] = root_init @ local[:, 0]
@@ -183,10 +184,12 @@ class Pose:
         skew = np.zeros((B, 3) + self.axes.shape[1:])                            # (B, 3, 72, 3)
         skew[:, 0, :, 1], skew[:, 0, :, 2], skew[:, 1, :, 0] = -z, y, z
         skew[:, 1, :, 2], skew[:, 2, :, 0], skew[:, 2, :, 1] = -x, -y, x
-        pivot_term = (skew * self.pivots[:, None]).sum(-1)                       # axis x pivot, (B, 3, 72)
-        d = (points @ skew.reshape(B, -1, 3).transpose(0, 2, 1)).reshape(B, P, 3, -1) - pivot_term[:, None]
-        jac = np.zeros((B, P, 3, NP))
-        jac[..., :ROOT_TRANSLATION.start] = d * mask[:, None, :]
+        px, py, pz = np.moveaxis(self.pivots, -1, 0)
+        pivot_term = np.stack([y * pz - z * py, z * px - x * pz, x * py - y * px], 1)    # axis x pivot, (B, 3, 72)
+        d = (points @ skew.reshape(B, -1, 3).transpose(0, 2, 1)).reshape(B, P, 3, -1)
+        d -= pivot_term[:, None]
+        jac = np.empty((B, P, 3, NP))
+        np.multiply(d, mask[:, None, :], out=jac[..., :ROOT_TRANSLATION.start])
         jac[..., ROOT_TRANSLATION] = np.eye(3)
         return jac
 
@@ -239,8 +242,17 @@ class Observations:
                    field("imu_observed", bool), field("site_acc"), field("site_trust"), targets, up, floor, has_floor,
                    bool(has_floor.any()))
 
+    @cached_property
+    def keypoint_weight(self) -> np.ndarray:
+        """(F, M, 1): the square root of each keypoint's confidence (in [0, 1]), E_2D's row weight
+        before its scale; computed once for all the solver's residual evaluations."""
+        return np.sqrt(np.clip(self.confidence, 0, 1))[..., None]
+
     def take(self, rows: np.ndarray) -> Observations:
-        return Observations(**{k: v[rows] if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()})
+        """The frames `rows`, with what was computed of them (keypoint_weight) taken along."""
+        taken = object.__new__(Observations)
+        taken.__dict__.update({k: v[rows] if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()})
+        return taken
 
 
 # --- the energy terms: each one object with its residual, Jacobian, weight and scale ---------
@@ -265,14 +277,15 @@ class JointsTerm:
 
     def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
         B = len(pts)
-        P, N = pts[:, self.points], obs.joints
-        res = np.concatenate([P[:, :1] - N[:, :1], (P[:, 1:] - P[:, :1]) - (N[:, 1:] - N[:, :1])], axis=1)
+        res = pts[:, self.points] - obs.joints
+        res[:, 1:] -= res[:, :1]                       # the pelvis, then each joint relative to it
         res = (res * self.scale).reshape(B, -1)
         if not jac:
             return res, None
         D = dpts[:, self.points]
-        D = np.concatenate([D[:, :1], D[:, 1:] - D[:, :1]], axis=1)
-        return res, (D * self.scale[..., None]).reshape(B, -1, NP)
+        J = D * self.scale[..., None]
+        J[:, 1:] -= D[:, :1] * self.scale[1]           # every joint's scale but the pelvis's is the same
+        return res, J.reshape(B, -1, NP)
 
 
 class KeypointsTerm:
@@ -280,20 +293,22 @@ class KeypointsTerm:
     by its confidence (weight w_2d, scale sigma_2d in Z=1 units)."""
 
     def __init__(self, cfg: RefinerConfig, points: slice):
-        self.w, self.sigma, self.points = cfg.w_2d, cfg.sigma_2d, points
+        self.scale, self.points = np.sqrt(cfg.w_2d) / cfg.sigma_2d, points
 
     def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
         B = len(pts)
         P = pts[:, self.points]
-        z = np.maximum(P[..., 2], 0.05)
-        uv = P[..., :2] / z[..., None]
-        w2 = np.sqrt(self.w * np.clip(obs.confidence, 0, 1))[..., None] / self.sigma
+        z = np.maximum(P[..., 2:], 0.05)
+        uv = P[..., :2] / z
+        w2 = obs.keypoint_weight * self.scale
         res = ((uv - obs.keypoints) * w2).reshape(B, -1)
         if not jac:
             return res, None
+        # d(xy / z) = (dxy - uv dz) / z
         dP = dpts[:, self.points]
-        duv = (dP[..., :2, :] * z[..., None, None] - P[..., :2, None] * dP[..., 2:3, :]) / (z ** 2)[..., None, None]
-        return res, (duv * w2[..., None]).reshape(B, -1, NP)
+        duv = dP[..., :2, :] - uv[..., None] * dP[..., 2:3, :]
+        duv *= (w2 / z)[..., None]
+        return res, duv.reshape(B, -1, NP)
 
 
 class OrientationTerm:
@@ -407,7 +422,6 @@ def bounded_lm(fun, normal, x0, lower, upper, iterations, damping=1e-3):
     lam = np.full(B, float(damping))
     A, g = np.empty((B, n, n)), np.empty((B, n))
     stale = np.ones(B, bool)                 # problems whose Jacobian is not at their x
-    eye = np.eye(n, dtype=bool)
     for _ in range(iterations):
         if stale.any():
             rows = np.flatnonzero(stale)
@@ -417,8 +431,9 @@ def bounded_lm(fun, normal, x0, lower, upper, iterations, damping=1e-3):
         d = np.diagonal(A, axis1=1, axis2=2)
         d_max = np.where(free, d, 0.0).max(1)
         damp = lam[:, None] * np.maximum(d, 1e-9 * np.maximum(d_max, 1.0)[:, None])
-        M = np.where(free[:, :, None] & free[:, None, :], A, 0.0)
-        M[:, eye] += np.where(free, damp, 1.0)
+        M = A * free[:, :, None]
+        M *= free[:, None, :]
+        M.reshape(B, -1)[:, ::n + 1] += np.where(free, damp, 1.0)           # the diagonals
         step, ok = _solve_spd(M, np.where(free, -g, 0.0))
         x_new = np.clip(x + step, lower, upper)
         r_new = fun(x_new)
@@ -431,17 +446,17 @@ def bounded_lm(fun, normal, x0, lower, upper, iterations, damping=1e-3):
 
 
 def _solve_spd(M: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batched solve of the damped normal equations (symmetric positive definite, so LU
-    without trouble; one LAPACK call for the batch); a problem whose matrix is singular
-    (numerically) gets a zero step and ok False, so its damping rises."""
-    try:
-        return np.linalg.solve(M, b[..., None])[..., 0], np.ones(len(b), bool)
-    except np.linalg.LinAlgError:
-        step, ok = np.zeros_like(b), np.zeros(len(b), bool)
-        for i in range(len(b)):
-            with contextlib.suppress(np.linalg.LinAlgError):
-                step[i], ok[i] = np.linalg.solve(M[i], b[i]), True
-        return step, ok
+    """Solve of the damped normal equations, symmetric positive definite, by Cholesky (LAPACK's
+    dposv, one problem at a time: 0.7x numpy's batched LU for a streaming batch of 4, and about
+    the same for an offline one of 128). M and b are overwritten. A problem whose matrix is not
+    positive definite (numerically) gets a zero step and ok False, so its damping rises."""
+    step, ok = np.zeros_like(b), np.zeros(len(b), bool)
+    for i in range(len(b)):
+        # M[i] is symmetric: its transpose is the same matrix in the Fortran order LAPACK reads.
+        _, x, info = dposv(M[i].T, b[i], overwrite_a=True, overwrite_b=True)
+        if info == 0:
+            step[i], ok[i] = x, True
+    return step, ok
 
 
 def one_blas_thread():

@@ -192,6 +192,20 @@ def test_bounded_lm_solves_a_bounded_problem_and_respects_the_box():
     assert abs(x[0] + 0.1 * np.sin(x[0]) * 0.1 * np.cos(x[0]) - 0.5) < 1e-3   # stationary in the free one
 
 
+def test_solve_spd_solves_each_problem_and_refuses_one_that_is_not_positive_definite():
+    from core.refiner import _solve_spd
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(3, 10, 6))
+    M = A.transpose(0, 2, 1) @ A + 0.1 * np.eye(6)
+    M[1] = -M[1]                                       # negative definite: Cholesky fails
+    b = rng.normal(size=(3, 6))
+    step, ok = _solve_spd(M.copy(), b.copy())
+    assert ok.tolist() == [True, False, True]
+    for i in (0, 2):
+        np.testing.assert_allclose(M[i] @ step[i], b[i], atol=1e-10)
+    assert not step[1].any()
+
+
 def test_offline_windows_in_worker_processes_are_as_accurate_as_one_serial_solve(template):
     s = _scene(template, frames=250, seed=2)
     local0, root0 = s["noisy"], s["root_n"]
