@@ -9,6 +9,7 @@ import numpy as np
 
 from .acceleration import second_difference
 from .grounding import FOOT_JOINTS, sole_heights
+from .rotations import angle_between
 from .skeleton import JOINT_INDEX
 
 TORSO = (JOINT_INDEX["left_shoulder"], JOINT_INDEX["right_hip"])   # torso size: shoulder to opposite hip
@@ -65,6 +66,12 @@ def jitter(joints: np.ndarray, fps: float) -> float:
     j = root_aligned(joints)
     jerk = (j[3:] - 3 * j[2:-1] + 3 * j[1:-2] - j[:-3]) * fps ** 3
     return float(np.linalg.norm(jerk, axis=-1).mean() / 100)
+
+
+def rotation_errors_deg(pred_local: np.ndarray, gt_local: np.ndarray) -> np.ndarray:
+    """(F, J, 3, 3) local rotations of the same skeleton -> (F, J) geodesic angles between them,
+    in degrees: what MPJPE does not see of the joints whose turn moves no joint (head, hands, feet)."""
+    return np.degrees(angle_between(pred_local, gt_local))
 
 
 def summary(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:

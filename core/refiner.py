@@ -2,6 +2,7 @@
 joint angles inside physical limits, initialised from the network.
 
     E = w_3d E_3D + w_2d E_2D + w_acc E_acc + w_ori E_ori      (defaults 10, 1, 10, 30)
+        + w_contact E_contact + w_prior E_prior                  (10, 1)
 
 - E_3D: the network's pose, as its pelvis (camera frame, with the weight of all 24
   joints) and every other joint relative to the pelvis;
@@ -11,7 +12,9 @@ joint angles inside physical limits, initialised from the network.
   (trust gamma per frame) and the network's estimates for the other sites;
 - E_ori: observed IMUs' bone orientations match;
 - E_contact (offline, where core.grounding found the floor): a foot in contact stays
-  at its place on the floor (no sliding, no sinking), and no foot goes through it.
+  at its place on the floor (no sliding, no sinking), and no foot goes through it;
+- E_prior (not in the paper): the chains' ends (head, wrists, hands, ankles, feet; PRIOR_JOINTS)
+  near the network's angles, which the other terms hardly constrain.
 Each term is normalised by a typical error (sigma_*, listed in RefinerConfig)
 before the paper's weights apply, so the weights mean the same whatever the
 units. Parameters per frame: 23 x 3 Euler angles (core.skeleton.EULER_ORDER)
@@ -57,7 +60,7 @@ from .rotations import (
     matrix_to_euler,
     matrix_to_euler_per_joint,
 )
-from .skeleton import ANCESTORS, EULER_ORDER, NUM_JOINTS, PARENTS
+from .skeleton import ANCESTORS, EULER_ORDER, JOINT_INDEX, NUM_JOINTS, PARENTS
 from .smoothing import DEFAULT_SIGMA_S
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -89,6 +92,8 @@ class RefinerConfig:
     fps: float = 60.0
     acc_span_s: float = ACC_SPAN_S  # E_acc compares accelerations over +-span (rounded to frames, >= 1)
     w_contact: float = 10.0       # E_contact (0: off)
+    w_prior: float = 1.0          # E_prior (0: off)
+    sigma_prior: float = 0.17     # rad (~10 degrees): PRIOR_JOINTS' angles from the network's
     sigma_contact: float = 0.02   # m: a planted foot's allowed drift, and a sole's below the floor
     smooth_s: float = DEFAULT_SIGMA_S  # offline: the solved motion smoothed by a centred Gaussian of
                                        # this sigma (seconds; core.smoothing; 0: off). Streaming never is
@@ -132,7 +137,7 @@ class Pose:
 
     def __init__(self, params: np.ndarray, rest: np.ndarray, root_init: np.ndarray):
         B = len(params)
-        self.trans = params[:, ROOT_TRANSLATION]
+        self.params, self.trans = params, params[:, ROOT_TRANSLATION]
         # Euler order "ABC" is R = R_C @ R_B @ R_A (A applied first), as in rotations.euler_to_matrix.
         R = axis_rotations(np.broadcast_to(ORDER_AXES, (B,) + ORDER_AXES.shape), params[:, SLOT_PARAMS])  # (B, 24, 3, 3, 3)
         self._R3, self._R32 = R[:, :, 2], R[:, :, 2] @ R[:, :, 1]
@@ -144,7 +149,7 @@ class Pose:
     def take(self, rows: np.ndarray) -> Pose:
         """The same poses for a subset of the batch (no kinematics recomputed)."""
         pose = object.__new__(Pose)
-        for name in ("trans", "_R3", "_R32", "local", "root_init", "G", "J"):
+        for name in ("params", "trans", "_R3", "_R32", "local", "root_init", "G", "J"):
             setattr(pose, name, getattr(self, name)[rows])
         pose.rest = self.rest
         return pose
@@ -224,6 +229,7 @@ class Observations:
     floor: np.ndarray             # (F,)
     has_floor: np.ndarray         # (F,) bool
     contact_rows: bool            # whether E_contact has rows: some frame of the whole sequence has a floor
+    network_params: np.ndarray | None = None   # (F, NP) the network's pose as parameters (E_prior's target)
 
     @classmethod
     def stack(cls, frames: list[FrameObservations]) -> Observations:
@@ -367,6 +373,30 @@ class AccelerationTerm:
         return (dS * u[..., None]).reshape(B, -1, NP), r_eq.reshape(B, -1)
 
 
+# The chains' ends: joints whose turn moves no other joint (head, hands, feet) or only such a one
+# (wrists, ankles), so E_3D hardly sees it and E_2D only through the few keypoints on a hand or
+# foot. Without E_prior the refiner turned them to fit those keypoints' noise, to the joint
+# limits on half the frames: on the demo take the feet 48 degrees off the truth (the network 10),
+# the wrists and hands 48 (27 and 23), the ankles 18 (12), the head 8 (4).
+PRIOR_JOINTS = ("head", "left_wrist", "right_wrist", "left_hand", "right_hand",
+                "left_ankle", "right_ankle", "left_foot", "right_foot")
+
+
+class PriorTerm:
+    """E_prior: the Euler angles of `joints` near the network's (weight w_prior, scale sigma_prior
+    radians): keypoints move them only where several agree."""
+
+    def __init__(self, cfg: RefinerConfig, joints):
+        self.angles = np.concatenate([np.arange(3 * (j - 1), 3 * j) for j in joints])
+        self.scale = np.sqrt(cfg.w_prior) / cfg.sigma_prior
+        self.rows = np.zeros((len(self.angles), NP))
+        self.rows[np.arange(len(self.angles)), self.angles] = self.scale
+
+    def __call__(self, pose, pts, dpts, obs: Observations, jac: bool):
+        res = (pose.params[:, self.angles] - obs.network_params[:, self.angles]) * self.scale
+        return res, (np.broadcast_to(self.rows, (len(pts),) + self.rows.shape) if jac else None)
+
+
 class ContactTerm:
     """E_contact: planted feet's ankle and ball at their targets, and every sole above the
     floor (a one-sided residual) (weight w_contact, scale sigma_contact metres). Frames
@@ -501,6 +531,8 @@ class Refiner:
         joints, marks = slice(0, NUM_JOINTS), slice(NUM_JOINTS, NUM_JOINTS + len(markers.joints))
         self._sites = slice(marks.stop, None)
         self.terms = [JointsTerm(config, joints), KeypointsTerm(config, marks), OrientationTerm(config, observed.bones)]
+        if config.w_prior > 0:
+            self.terms.append(PriorTerm(config, [JOINT_INDEX[n] for n in PRIOR_JOINTS]))
         if config.w_contact > 0:
             self.clearance = sole_clearance(self.rest) if clearance is None else np.asarray(clearance)
             self.terms.append(ContactTerm(config, np.array(FOOT_JOINTS), self.clearance))
@@ -630,6 +662,8 @@ class Refiner:
         root = np.empty((F, 3))
         sites = np.zeros((F, len(self.all_sites), 3))
         params0 = self.initial_params(init_local, init_root)
+        if obs.network_params is None:
+            obs.network_params = params0
         edges = np.linspace(0, F, max(1, segments) + 1).round().astype(int)
         first = np.repeat(edges[:-1], np.diff(edges))                  # each frame's segment start
         done = 0

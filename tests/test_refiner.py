@@ -6,7 +6,8 @@ from core.acceleration import span_frames
 from core.capture import network_accelerations
 from core.imu_sites import SITE_NAMES, subset
 from core.joint_limits import LIMITS_RAD, limits_deg
-from core.kinematics import forward_kinematics
+from core.kinematics import forward_kinematics, global_to_local
+from core.markers import MARKER_SETS
 from core.metrics import mpjpe
 from core.refiner import FrameObservations, Refiner, RefinerConfig
 from core.rotations import angle_between, axis_angle_to_matrix, matrix_to_euler_per_joint
@@ -77,6 +78,40 @@ def test_refinement_beats_the_network(template, mode):
     # Joint limits hold on every frame.
     angles = matrix_to_euler_per_joint(local[:, 1:], EULER_ORDER[1:])
     assert np.all(angles >= LIMITS_RAD[..., 0] - 1e-6) and np.all(angles <= LIMITS_RAD[..., 1] + 1e-6)
+
+
+@pytest.mark.parametrize("mode", ["streaming", "offline"])
+def test_the_prior_keeps_the_chain_ends_near_the_network_where_their_keypoints_are_noisy(template, mode):
+    """E_prior: with the keypoints on the hands and feet noisy (about 6 px at f = 600 px), the
+    refiner without E_prior turns the ends (wrists, hands, ankles, feet) to fit them, well past
+    the network's error (66 degrees off the truth, the network 9); with it they stay near the
+    network's (12), and the joints about as accurate."""
+    from dataclasses import replace
+    from core.refiner import PRIOR_JOINTS
+    s = _scene(template, frames=40, seed=4)
+    rng = np.random.default_rng(11)
+    names = [k for k, _ in MARKER_SETS["blazepose33"]]
+    ends = [names.index(f"{side}_{k}") for side in ("left", "right")
+            for k in ("heel", "foot_index", "pinky", "index", "thumb")]
+    for o in s["obs"]:
+        o.keypoints[ends] += rng.normal(scale=0.01, size=(len(ends), 2))
+    joints = [JOINT_INDEX[n] for n in PRIOR_JOINTS if n != "head"]
+
+    def end_error(local):
+        local_true = global_to_local(s["G"])
+        return np.degrees(angle_between(local[:, joints], local_true[:, joints])).mean()
+
+    errors, mpjpes = {}, {}
+    for w in (0.0, 1.0):
+        refiner = Refiner(s["rest"], s["ms"], s["obs_sites"], s["refiner"].all_sites,
+                          replace(s["refiner"].cfg, w_prior=w))
+        run = refiner.run_streaming if mode == "streaming" else refiner.run_offline
+        local, root = run(s["noisy"], s["root_n"], s["obs"])
+        errors[w], mpjpes[w] = end_error(local), _evaluate(s, local, root)[0]
+    network = end_error(s["noisy"])
+    assert errors[0.0] > 1.3 * network, (errors, network)              # without: past the network's error
+    assert errors[1.0] < 0.75 * errors[0.0], (errors, network)
+    assert mpjpes[1.0] < mpjpes[0.0] + 3.0, mpjpes                     # the joints within 3 mm (61 and 63 here)
 
 
 def test_streaming_and_offline_agree(template):
@@ -266,6 +301,7 @@ def test_frames_solved_side_by_side_get_each_their_own_solution(template):
     s = _scene(template, frames=24, seed=3)
     refiner = s["refiner"]
     obs = Observations.stack(s["obs"])
+    obs.network_params = refiner.initial_params(s["noisy"], s["root_n"])       # E_prior's target
     n = refiner.span
     sites = refiner._site_positions(_pose_of(refiner, s["noisy"], s["root_n"]))
     frames = np.array([2 * n + 1, 3 * n, 5 * n + 2])
