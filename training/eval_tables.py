@@ -100,8 +100,8 @@ def run_row(row: Row, nets: dict, x_for, inputs: dict, mode: str) -> np.ndarray:
     cfg = RefinerConfig(fps=fps, workers=inputs.get("workers", 1))
     if row.refine == "no_inertial":
         cfg = replace(cfg, w_acc=0.0, w_ori=0.0)
-    if row.network is None:                           # no network joints or accelerations to lean on
-        cfg = replace(cfg, w_3d=0.0, gamma_network=0.0)
+    if row.network is None:                           # no network joints, accelerations or angles to lean on
+        cfg = replace(cfg, w_3d=0.0, gamma_network=0.0, w_prior=0.0)
     # As the capture refines (core.capture.run_refiner): offline, the feet held where the
     # network's motion has them planted, found with the row's own IMUs.
     # (The optimisation-only row has no network motion to find them on; the row without inertial
