@@ -378,7 +378,9 @@ class AccelerationTerm:
 # (wrists, ankles), so E_3D hardly sees it and E_2D only through the few keypoints on a hand or
 # foot. Without E_prior the refiner turned them to fit those keypoints' noise, to the joint
 # limits on half the frames: on the demo take the feet 48 degrees off the truth (the network 10),
-# the wrists and hands 48 (27 and 23), the ankles 18 (12), the head 8 (4).
+# the wrists and hands 48 (27 and 23), the ankles 18 (12), the head 8 (4). Not the neck, though it
+# moves only the head: the face's and shoulders' keypoints see it, and held near the network's it
+# was worse on three of six takes (reference_55_25's neck and head 18.1 -> 25.7 degrees off).
 PRIOR_JOINTS = ("head", "left_wrist", "right_wrist", "left_hand", "right_hand",
                 "left_ankle", "right_ankle", "left_foot", "right_foot")
 
