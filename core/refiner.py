@@ -92,10 +92,10 @@ class RefinerConfig:
     fps: float = 60.0
     acc_span_s: float = ACC_SPAN_S  # E_acc compares accelerations over +-span (rounded to frames, >= 1)
     w_contact: float = 10.0       # E_contact (0: off)
+    sigma_contact: float = 0.02   # m: a planted foot's allowed drift, and a sole's below the floor
     w_prior: float = 1.0          # E_prior (0: off): E_2D's weight, so a hand's or foot's keypoints
     sigma_prior: float = 0.17     # rad (10 degrees, about the network's error on the feet) move the
                                   # ends only where several of them agree
-    sigma_contact: float = 0.02   # m: a planted foot's allowed drift, and a sole's below the floor
     smooth_s: float = DEFAULT_SIGMA_S  # offline: the solved motion smoothed by a centred Gaussian of
                                        # this sigma (seconds; core.smoothing; 0: off). Streaming never is
 
@@ -390,7 +390,7 @@ class PriorTerm:
     radians): keypoints move them only where several agree."""
 
     def __init__(self, cfg: RefinerConfig, joints):
-        self.angles = np.concatenate([np.arange(3 * (j - 1), 3 * j) for j in joints])
+        self.angles = np.flatnonzero(np.isin(OWNER, joints))          # the parameters of those joints' angles
         self.scale = np.sqrt(cfg.w_prior) / cfg.sigma_prior
         self.rows = np.zeros((len(self.angles), NP))
         self.rows[np.arange(len(self.angles)), self.angles] = self.scale
