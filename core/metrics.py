@@ -74,6 +74,13 @@ def rotation_errors_deg(pred_local: np.ndarray, gt_local: np.ndarray) -> np.ndar
     return np.degrees(angle_between(pred_local, gt_local))
 
 
+def torso_lean_mm(pred: np.ndarray, gt: np.ndarray) -> float:
+    """The torso's mean signed lean error along the camera axis, mm: the neck relative to the
+    pelvis, (F, 24, 3) camera-frame joints against the truth's (negative: towards the camera)."""
+    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
+    return float(((pred[:, neck] - pred[:, pelvis]) - (gt[:, neck] - gt[:, pelvis]))[:, 2].mean() * 1000)
+
+
 def summary(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:
     return {"mpjpe_mm": mpjpe(pred, gt), "pa_mpjpe_mm": pa_mpjpe(pred, gt), "pck_0.2": pck(pred, gt),
             "accel_err": accel_error(pred, gt, fps), "jitter": jitter(pred, fps)}

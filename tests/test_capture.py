@@ -110,13 +110,11 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     (the pelvis dragged under a held upper body). With E_3D holding the pelvis and the shape
     relative to it, and the torso member fine-tuned on levelled views: -1.1 / -8.6; with the
     offline smoothing -8.7."""
-    from core.skeleton import JOINT_INDEX
+    from core.metrics import torso_lean_mm
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template)
     result = capture(load_take(tmp_path / "take"), mode="offline", workers=2)
-    p, q = result.motion.joints[first:], truth[first:]
-    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
-    lean_mm = 1000 * ((p[:, neck] - p[:, pelvis]) - (q[:, neck] - q[:, pelvis]))[:, 2].mean()
+    lean_mm = torso_lean_mm(result.motion.joints[first:], truth[first:])
     assert abs(lean_mm) < 15.0, lean_mm
 
 
@@ -129,16 +127,15 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     the levelled torso member (-12.7 smoothed); pitch -10: -68 / -75 before, -6 / -13, then
     -3.3 / -8.1 (the same smoothed). The
     captured motion is in the camera frame (its pelvis where the truth's is, within 0.2 m)."""
-    from core.skeleton import JOINT_INDEX
+    from core.metrics import torso_lean_mm
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template, pitch_deg=pitch_deg)
     result = capture(load_take(tmp_path / "take"), mode="offline", workers=2)
-    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
     q = truth[first:]
     lean = {}
     for stage, motion in (("network", result.network_motion), ("refined", result.motion)):
         p = motion.joints[first:]
-        lean[stage] = 1000 * ((p[:, neck] - p[:, pelvis]) - (q[:, neck] - q[:, pelvis]))[:, 2].mean()
+        lean[stage] = torso_lean_mm(p, q)
         assert np.median(np.linalg.norm(p[:, 0] - q[:, 0], axis=-1)) < 0.2, stage
     assert abs(lean["network"]) < 15.0, lean
     assert abs(lean["refined"]) < 15.0, lean

@@ -8,7 +8,7 @@ from core.imu_sites import SITE_NAMES, subset
 from core.joint_limits import LIMITS_RAD, limits_deg
 from core.kinematics import forward_kinematics, global_to_local
 from core.markers import MARKER_SETS
-from core.metrics import mpjpe
+from core.metrics import mpjpe, torso_lean_mm
 from core.refiner import FrameObservations, Refiner, RefinerConfig
 from core.rotations import angle_between, axis_angle_to_matrix, matrix_to_euler_per_joint
 from core.skeleton import EULER_ORDER, JOINT_INDEX, JOINT_NAMES
@@ -287,8 +287,7 @@ def test_a_refiner_started_at_the_truth_stays_there(template, tmp_path):
     net = NetworkOutput(J - J[:, :1], motion.local_rots, G, J - J[:, :1], J[:, 0])
     local, root = run_refiner(net, J[:, 0].copy(), inputs, RefinerConfig(fps=inputs.fps), "streaming")
     G2, J2 = forward_kinematics(local, template.rest_joints, root - template.rest_joints[0])
-    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
-    lean_mm = 1000 * ((J2[first:, neck] - J2[first:, pelvis]) - (J[first:, neck] - J[first:, pelvis]))[:, 2].mean()
+    lean_mm = torso_lean_mm(J2[first:], J[first:])
     assert abs(lean_mm) < 3.0, lean_mm
     assert mpjpe(J2[first:], J[first:]) < 5.0           # mm, root-aligned
 

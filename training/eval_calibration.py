@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from core.calibration import Calibration, tilt_from_up
+from core.limb_planes import heading_of
 from core.capture import capture
-from core.metrics import summary
+from core.metrics import summary, torso_lean_mm
 from core.motion import load_motion
 from core.network import NETWORK_PATH
 from core.rotations import angle_between
@@ -31,12 +32,20 @@ from core.take_calibration import calibrate_take
 UP_INERTIAL = np.array([0.0, 0.0, 1.0])       # render_take writes Z-up inertial frames
 
 
+def heading_error_deg(R_i2c: np.ndarray, R_true: np.ndarray) -> float:
+    """The signed error of R_I2C's heading about gravity (core.limb_planes.heading_of), degrees in
+    (-180, 180]: the part of its error the limbs solve, its tilt taken out."""
+    d = heading_of(R_i2c, UP_INERTIAL) - heading_of(R_true, UP_INERTIAL)
+    return float(np.degrees(np.arctan2(np.sin(d), np.cos(d))))
+
+
 def _score(take_dir: Path, workers: int, weights=NETWORK_PATH) -> dict:
     result = capture(load_take(take_dir), mode="offline", workers=workers, weights=weights)
     gt = load_motion(take_dir / "gt.npz")
     first = int(gt.meta.get("first_clip_frame", 0))
     n = min(len(gt), len(result.motion))
-    return summary(result.motion.joints[first:n], gt.joints[first:n], gt.fps)
+    pred, truth = result.motion.joints[first:n], gt.joints[first:n]
+    return summary(pred, truth, gt.fps) | {"lean_mm": torso_lean_mm(pred, truth)}
 
 
 def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only: bool = False,
@@ -52,6 +61,7 @@ def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only
         c = calibrate_take(load_take(own)).calibration
         row |= {"pitch": c.pitch_deg, "roll": c.roll_deg, "tilt_source": c.tilt_source,
                 "i2c_deg": float(np.degrees(angle_between(c.R_i2c, R_true))),
+                "heading_err_deg": heading_error_deg(c.R_i2c, R_true),
                 "s2b_deg": {s: float(np.degrees(angle_between(c.R_s2b[s], np.array(R))))
                             for s, R in truth["R_s2b"].items()},
                 "held_deviation_deg": c.held_deviation_deg, "warnings": len(c.warnings)}

@@ -32,12 +32,11 @@ from core.calibration import tilt_from_up
 from core.capture import ground_of, load_inputs, refine_motion, run_network, solve_pelvis
 from core.grounding import find_ground, foot_speed, sole_clearance, sole_heights
 from core.kinematics import forward_kinematics
-from core.metrics import contact_scores, floor_penetration, foot_skating, summary
+from core.metrics import contact_scores, floor_penetration, foot_skating, summary, torso_lean_mm
 from core.motion import Motion, in_world, load_motion, standing_camera
 from core.network import NETWORK_PATH, HybridCapNetwork
 from core.refiner import RefinerConfig
 from core.root_solve import solve_root
-from core.skeleton import JOINT_INDEX
 from core.take import load_take
 
 UP = np.array([0.0, 1.0, 0.0])
@@ -63,13 +62,11 @@ def score(J: np.ndarray, world: np.ndarray, truth: np.ndarray, truth_w: np.ndarr
           clearance: np.ndarray, true_contacts: np.ndarray, contacts: np.ndarray) -> dict:
     m = summary(J, truth, fps)
     root_acc = np.linalg.norm(second_difference(J[:, 0], fps) - second_difference(truth[:, 0], fps), axis=-1)
-    neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
-    lean = ((J[:, neck] - J[:, pelvis]) - (truth[:, neck] - truth[:, pelvis]))[:, 2].mean() * 1000
     precision, recall = contact_scores(contacts, true_contacts)
     m.update({"root_cam_mm": float(np.median(np.linalg.norm(J[:, 0] - truth[:, 0], axis=-1)) * 1000),
               "root_world_mm": float(np.median(np.linalg.norm(world[:, 0] - truth_w[:, 0], axis=-1)) * 1000),
               "root_acc_err": float(root_acc.mean()), "root_acc_p99": float(np.percentile(root_acc, 99)),
-              "lean_mm": float(lean), "skating_mm": foot_skating(world, true_contacts),
+              "lean_mm": torso_lean_mm(J, truth), "skating_mm": foot_skating(world, true_contacts),
               "penetration_mm": floor_penetration(world, clearance),
               "contact_precision": precision, "contact_recall": recall})
     return m
