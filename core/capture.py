@@ -34,6 +34,8 @@ from .grounding import (FloorPitch, Ground, ankle_acceleration, contact_targets,
                         sole_clearance, soles_on_floor)
 from .imu_resample import FrameImu, frames_from_recording, resolve_mapping
 from .imu_sites import SITE_NAMES, subset
+from .keypoint_check import TORSO as KEYPOINT_TORSO
+from .keypoint_check import KeypointCheck, check_keypoints, limb_keypoints
 from .keypoints import Keypoints, remap_keypoints
 from .kinematics import attached_points
 from .markers import MARKER_SETS
@@ -42,10 +44,10 @@ from .network import NETWORK_PATH, HybridCapNetwork, NetworkOutput
 from .refiner import FrameObservations, Refiner, RefinerConfig
 from .root_solve import root_normal_equations
 from .root_track import track_root
-from .skeleton import JOINT_INDEX
+from .skeleton import BONE_CHILD, JOINT_INDEX, JOINT_NAMES
 from .smoothing import smooth_motion
 from .take import TAKE_FILE, Take
-from .take_calibration import calibrate_take, take_keypoints
+from .take_calibration import calibrate_take, limb_rest_directions, limb_segments, take_keypoints
 from .template import load_template
 
 NETWORK_MARKER_SET = "blazepose33"      # the layout of the shipped network (HybridCapNetwork.marker_set)
@@ -74,6 +76,7 @@ class TakeInputs:
     body: object                        # core.template.Template (or a rigged scan's)
     notes: list[str] = field(default_factory=list)
     level: bool = True                  # the stages see the camera levelled by its calibrated tilt (view)
+    set_aside: np.ndarray | None = None  # (F, M) keypoints the IMUs contradict (core.keypoint_check): unused
 
     @property
     def fps(self) -> float:
@@ -103,9 +106,11 @@ class TakeInputs:
 
     @cached_property
     def confidence(self) -> np.ndarray:
-        """(F, M) the keypoints' confidences; 0 outside the image (core.keypoints.inside_image)
-        and where the levelled camera has no point for the ray."""
+        """(F, M) the keypoints' confidences; 0 outside the image (core.keypoints.inside_image),
+        where the levelled camera has no point for the ray and where set aside."""
         seen = self.keypoints.inside & np.isfinite(self._turned).all(-1)
+        if self.set_aside is not None:
+            seen &= ~self.set_aside
         return np.where(seen, self.keypoints.confidence, 0.0)
 
     @property
@@ -252,9 +257,46 @@ def inputs_on_frames(take: Take, kp: Keypoints, template, calib: Calibration, no
     return TakeInputs(kp, take.intrinsics(kp.width, kp.height), calib, imu, template, notes)
 
 
+def keypoint_check(inputs: TakeInputs) -> KeypointCheck:
+    """core.keypoint_check on a take's inputs: each sensor's limb (forearm, shin) as its
+    calibrated IMU points it, against the limb's keypoints."""
+    markers = inputs.body.marker_set(inputs.keypoints.marker_set)
+    sites = inputs.body.imu_sites(inputs.sites)
+    segments = limb_segments(markers, sites)
+    rest = limb_rest_directions(sites, markers, inputs.body.rest_joints)
+    directions = np.einsum("fnij,nj->fni", inputs.orientations, np.nan_to_num(rest))
+    limb_kps = [None if seg is None else limb_keypoints(markers, seg, JOINT_INDEX[BONE_CHILD[JOINT_NAMES[b]]])
+                for seg, b in zip(segments, sites.bones)]
+    torso = [markers.landmarks.index(name) for name in KEYPOINT_TORSO if name in markers.landmarks]
+    if len(torso) < len(KEYPOINT_TORSO):                 # a layout without the four: nothing to scale by
+        F, M = inputs.confidence.shape
+        return KeypointCheck(np.zeros((F, M), bool), np.zeros((F, len(segments)), bool), np.zeros(F, bool))
+    return check_keypoints(inputs.canonical, inputs.confidence, directions, inputs.imu.observed, segments,
+                           limb_kps, torso, markers.mirror_permutation())
+
+
+def checked_inputs(inputs: TakeInputs) -> TakeInputs:
+    """The inputs with keypoint_check applied: the keypoints it sets aside unused, the frames it
+    finds swapped read with left and right exchanged; its note added."""
+    check = keypoint_check(inputs)
+    if check.note:
+        inputs.notes.append(check.note)
+    if not check.used:
+        return inputs
+    kp = inputs.keypoints
+    if check.swapped is not None and check.swapped.any():
+        mirror = inputs.body.marker_set(kp.marker_set).mirror_permutation()
+        pixels, confidence, s = kp.pixels.copy(), kp.confidence.copy(), check.swapped
+        pixels[s], confidence[s] = kp.pixels[s][:, mirror], kp.confidence[s][:, mirror]
+        kp = replace(kp, pixels=pixels, confidence=confidence)
+    return replace(inputs, keypoints=kp, set_aside=check.set_aside)
+
+
 def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_MARKER_SET) -> TakeInputs:
     """Stage 1: the take's keypoints (read or detected once), its calibration (calibration.json,
-    made from the same keypoints if missing) and its IMU data on the video's frames.
+    made from the same keypoints if missing) and its IMU data on the video's frames; the
+    keypoints the calibrated IMUs contradict are set aside, or read exchanged where the detector
+    swapped left and right (core.keypoint_check).
     marker_set: the layout the network takes (network_keypoints). progress(done, total) runs
     through detection and may raise core.errors.Cancelled."""
     kp, source = take_keypoints(take, progress)
@@ -279,7 +321,8 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
         tc = calibrate_take(take, keypoints=calibration_kp, body=template)
         calib = tc.calibration
         notes += tc.notes[1:]
-    return inputs_on_frames(take, kp, template, calib, notes)
+    # after the calibration, which judges its keypoints its own way (core.limb_planes)
+    return checked_inputs(inputs_on_frames(take, kp, template, calib, notes))
 
 
 def floor_pitch_of_take(take: Take, calibration: Calibration, keypoints: tuple[Keypoints, str], body,

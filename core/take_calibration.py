@@ -129,7 +129,7 @@ def _held_keypoints(kp: Keypoints, canon: np.ndarray, idx: np.ndarray) -> tuple[
     return np.where(seen[:, None], med, 0.0), np.where(seen, conf.mean(0), 0.0)
 
 
-def _limb_segments(marker_set, sites) -> list[tuple[int, int]]:
+def limb_segments(marker_set, sites) -> list[tuple[int, int]]:
     """Per sensor, the keypoints at its bone's two ends (for the tilt estimate)."""
     from .skeleton import BONE_CHILD, JOINT_NAMES
     out = []
@@ -266,7 +266,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     canonical = two_frame(*tilt, source, sigma)
     off = [s for s in sites.names if not _held_canonically(canonical, s)]
     pose_bones = canonical_bone_orientations(template.rest_joints, sites, body_to_camera(yaw_deg, *tilt))
-    limb_rest = _limb_rest_directions(sites, markers, template.rest_joints)
+    limb_rest = limb_rest_directions(sites, markers, template.rest_joints)
     limbs = {pose: np.einsum("ij,njk,nk->ni", fit.R_i2c, sensors[pose], fit.limb_in_sensor) for pose in pose_bones}
     if fit.usable and fit.rms_deg < TRUSTED_FIT_RMS_DEG:
         # Keypoints that sit on the IMU limbs' planes this well (not MediaPipe's): a limb the fit
@@ -373,14 +373,14 @@ def _standing_vertical(markers, canonical_kp: np.ndarray, confidence: np.ndarray
     return np.stack(ends)
 
 
-def _limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
+def limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
     """Each sensor bone's limb direction in its own frame (its rest direction: bone frames are
     the identity at rest) as the keypoints show it: from the bone's keypoint to its child's,
     where the markers put them (the detector marker model's offsets, core.markers); NaN
     where the keypoints do not show the limb."""
     at_rest = markers.positions(np.tile(np.eye(3), (len(rest_joints), 1, 1)), rest_joints)
     out = []
-    for seg, b in zip(_limb_segments(markers, sites), sites.bones):
+    for seg, b in zip(limb_segments(markers, sites), sites.bones):
         if seg is None:
             out.append(np.full(3, np.nan))
         else:
@@ -396,12 +396,12 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
     held in the canonical poses keep their limb direction near the two frames'
     (HELD_LIMB_PRIOR_DEG)."""
     imu = frames_from_recording(rec, site_to_sensor, np.arange(len(kp)) / kp.fps, offset, allow_partial=True)
-    segments = _limb_segments(markers, sites)
+    segments = limb_segments(markers, sites)
     use = [n for n, seg in enumerate(segments) if seg is not None]
     if not use:
         return LimbPlaneFit(0.0, 0.0, first.R_i2c, np.full((len(segments), 3), np.nan), (np.inf,) * 3, 0, np.nan,
                             False, "no sensor on a limb the keypoints show: no limb-plane fit")
-    rest = _limb_rest_directions(sites, markers, rest_joints)
+    rest = limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
     prior = np.array([HELD_LIMB_PRIOR_DEG if _held_canonically(first, sites.names[n]) else np.inf for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
