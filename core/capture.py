@@ -268,9 +268,6 @@ def keypoint_check(inputs: TakeInputs) -> KeypointCheck:
     limb_kps = [None if seg is None else limb_keypoints(markers, seg, JOINT_INDEX[BONE_CHILD[JOINT_NAMES[b]]])
                 for seg, b in zip(segments, sites.bones)]
     torso = [markers.landmarks.index(name) for name in KEYPOINT_TORSO if name in markers.landmarks]
-    if len(torso) < len(KEYPOINT_TORSO):                 # a layout without the four: nothing to scale by
-        F, M = inputs.confidence.shape
-        return KeypointCheck(np.zeros((F, M), bool), np.zeros((F, len(segments)), bool), np.zeros(F, bool))
     return check_keypoints(inputs.canonical, inputs.confidence, directions, inputs.imu.observed, segments,
                            limb_kps, torso, markers.mirror_permutation())
 

@@ -32,7 +32,8 @@ import numpy as np
 from .limb_planes import image_line_residual
 from .skeleton import NUM_JOINTS, PARENTS
 
-THRESHOLD = 0.12     # torso lengths (about 6 cm on the template; MediaPipe's good frames: ~0.03 at the 90th percentile)
+THRESHOLD = 0.12     # torso lengths (5 cm on the template, whose torso is 0.44 m; MediaPipe's good frames on the rendered
+                     # set: 0.037 at the 90th percentile, 0.098 at the 99th)
 MIN_CONFIDENCE = 0.5  # a limb is judged where both its keypoints are at least this sure
 WINDOW = 2            # frames: a limb is off only if no IMU direction within +-WINDOW frames fits it (a
                       # detector lagging a fast swing, or a sync error of a frame, is not a failure)
@@ -114,11 +115,11 @@ def check_keypoints(canonical: np.ndarray, confidence: np.ndarray, limb_directio
     (N), its limb's direction in the same camera frame (F, N, 3) from the calibrated IMU, where
     the IMU observed it (F, N), the limb's two keypoints (segments: (near, far) or None where
     the layout has none) and its keypoints to set aside (limb_kps); torso: the indices of
-    TORSO's keypoints. mirror (M,): each keypoint's left/right counterpart; given, a frame with
+    TORSO's keypoints (fewer, in a layout without them: nothing is checked). mirror (M,): each keypoint's left/right counterpart; given, a frame with
     two limbs or more off whose keypoints all fit with left and right exchanged (the detector
     took the person's left for their right) is marked swapped rather than set aside."""
     F, M = confidence.shape
-    scale = torso_length(canonical, confidence, torso)
+    scale = torso_length(canonical, confidence, torso) if len(torso) == len(TORSO) else None
     if scale is None or scale <= 0:
         return KeypointCheck(np.zeros((F, M), bool), np.zeros((F, len(segments)), bool), np.zeros(F, bool))
     off, judged = _limbs_off(canonical, confidence, limb_directions, observed, segments, THRESHOLD * scale)
