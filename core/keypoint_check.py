@@ -19,7 +19,8 @@ keypoints are not that limb. Per frame:
 
 Set aside means confidence 0 for the network, the root track and the refiner, which carry
 the frame on the IMUs and the motion around it, as through an occlusion. Each frame is judged
-on its own, so streaming captures do the same. Where more than MAX_OFF of the limbs seen are
+on its own and the IMU directions of WINDOW frames either side, so a live stream would need
+that much look-ahead (core.capture runs the check over the take before either mode). Where more than MAX_OFF of the limbs seen are
 off, the calibration is more likely wrong than the detector: nothing is set aside, and the
 note says so.
 """
