@@ -20,9 +20,9 @@ keypoints are not that limb. Per frame:
 Set aside means confidence 0 for the network, the root track and the refiner, which carry
 the frame on the IMUs and the motion around it, as through an occlusion. Each frame is judged
 on its own and the IMU directions of WINDOW frames either side, so a live stream would need
-that much look-ahead (core.capture runs the check over the take before either mode). Where more than MAX_OFF of the limbs seen are
-off, the calibration is more likely wrong than the detector: nothing is set aside, and the
-note says so.
+that much look-ahead (core.capture runs the check over the take before either mode). Where
+more than MAX_OFF of the limbs seen are off, the calibration is more likely wrong than the
+detector: nothing is set aside, and the note says so.
 """
 from __future__ import annotations
 
@@ -33,8 +33,8 @@ import numpy as np
 from .limb_planes import image_line_residual
 from .skeleton import NUM_JOINTS, PARENTS
 
-THRESHOLD = 0.12     # torso lengths (5 cm on the template, whose torso is 0.44 m; MediaPipe's good frames on the rendered
-                     # set: 0.037 at the 90th percentile, 0.098 at the 99th)
+THRESHOLD = 0.12      # torso lengths (5 cm on the template's 0.44 m torso; MediaPipe's good frames on
+                      # the rendered set: 0.037 at the 90th percentile, 0.098 at the 99th)
 MIN_CONFIDENCE = 0.5  # a limb is judged where both its keypoints are at least this sure
 WINDOW = 2            # frames: a limb is off only if no IMU direction within +-WINDOW frames fits it (a
                       # detector lagging a fast swing, or a sync error of a frame, is not a failure)
@@ -72,7 +72,7 @@ def limb_keypoints(marker_set, segment: tuple[int, int], child_joint: int) -> np
     """The keypoints of one sensor's limb: its two ends and every keypoint that moves with the
     limb's far joint or a joint below it (the hand's, the foot's)."""
     below = {child_joint}
-    for j in range(NUM_JOINTS):
+    for j in range(NUM_JOINTS):                  # parents come before their children
         if PARENTS[j] in below:
             below.add(j)
     return np.array(sorted(set(segment) | {k for k, j in enumerate(marker_set.joints) if j in below}))
@@ -116,9 +116,10 @@ def check_keypoints(canonical: np.ndarray, confidence: np.ndarray, limb_directio
     (N), its limb's direction in the same camera frame (F, N, 3) from the calibrated IMU, where
     the IMU observed it (F, N), the limb's two keypoints (segments: (near, far) or None where
     the layout has none) and its keypoints to set aside (limb_kps); torso: the indices of
-    TORSO's keypoints (fewer, in a layout without them: nothing is checked). mirror (M,): each keypoint's left/right counterpart; given, a frame with
-    two limbs or more off whose keypoints all fit with left and right exchanged (the detector
-    took the person's left for their right) is marked swapped rather than set aside."""
+    TORSO's keypoints (fewer, in a layout without them: nothing is checked). mirror (M,):
+    each keypoint's left/right counterpart; given, a frame with two limbs or more off whose
+    keypoints all fit with left and right exchanged (the detector took the person's left for
+    their right) is marked swapped rather than set aside."""
     F, M = confidence.shape
     scale = torso_length(canonical, confidence, torso) if len(torso) == len(TORSO) else None
     if scale is None or scale <= 0:
