@@ -257,10 +257,10 @@ def inputs_on_frames(take: Take, kp: Keypoints, template, calib: Calibration, no
     return TakeInputs(kp, take.intrinsics(kp.width, kp.height), calib, imu, template, notes)
 
 
-def keypoint_check(inputs: TakeInputs) -> KeypointCheck:
+def keypoint_check(inputs: TakeInputs, markers) -> KeypointCheck:
     """core.keypoint_check on a take's inputs: each sensor's limb (forearm, shin) as its
-    calibrated IMU points it, against the limb's keypoints."""
-    markers = inputs.body.marker_set(inputs.keypoints.marker_set)
+    calibrated IMU points it, against the limb's keypoints (markers: the body's, in the
+    keypoints' layout)."""
     sites = inputs.body.imu_sites(inputs.sites)
     segments = limb_segments(markers, sites)
     rest = limb_rest_directions(sites, markers, inputs.body.rest_joints)
@@ -275,14 +275,15 @@ def keypoint_check(inputs: TakeInputs) -> KeypointCheck:
 def checked_inputs(inputs: TakeInputs) -> TakeInputs:
     """The inputs with keypoint_check applied: the keypoints it sets aside unused, the frames it
     finds swapped read with left and right exchanged; its note added."""
-    check = keypoint_check(inputs)
+    kp = inputs.keypoints
+    markers = inputs.body.marker_set(kp.marker_set)
+    check = keypoint_check(inputs, markers)
     if check.note:
         inputs.notes.append(check.note)
     if not check.used:
         return inputs
-    kp = inputs.keypoints
-    if check.swapped is not None and check.swapped.any():
-        mirror = inputs.body.marker_set(kp.marker_set).mirror_permutation()
+    if check.swapped.any():
+        mirror = markers.mirror_permutation()
         pixels, confidence, s = kp.pixels.copy(), kp.confidence.copy(), check.swapped
         pixels[s], confidence[s] = kp.pixels[s][:, mirror], kp.confidence[s][:, mirror]
         kp = replace(kp, pixels=pixels, confidence=confidence)

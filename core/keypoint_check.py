@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .limb_planes import image_line_residual
-from .skeleton import NUM_JOINTS, PARENTS
+from .skeleton import ANCESTORS
 
 THRESHOLD = 0.12      # torso lengths (5 cm on the template's 0.44 m torso; MediaPipe's good frames on
                       # the rendered set: 0.037 at the 90th percentile, 0.098 at the 99th)
@@ -45,14 +45,16 @@ TORSO = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
 @dataclass
 class KeypointCheck:
     set_aside: np.ndarray        # (F, M) keypoints not to use
-    limbs_off: np.ndarray        # (F, N) the sensors' limbs whose keypoints the IMUs contradict
-    whole_frames: np.ndarray     # (F,) frames set aside whole (two limbs or more off)
-    swapped: np.ndarray | None = None   # (F,) frames to read with left and right exchanged
+    swapped: np.ndarray          # (F,) frames to read with left and right exchanged
     note: str | None = None
+
+    @classmethod
+    def nothing(cls, frames: int, keypoints: int, note: str | None = None) -> "KeypointCheck":
+        return cls(np.zeros((frames, keypoints), bool), np.zeros(frames, bool), note)
 
     @property
     def used(self) -> bool:
-        return bool(self.set_aside.any() or (self.swapped is not None and self.swapped.any()))
+        return bool(self.set_aside.any() or self.swapped.any())
 
 
 def _frame_ranges(frames: np.ndarray, most: int = 6) -> str:
@@ -71,11 +73,8 @@ def _frame_ranges(frames: np.ndarray, most: int = 6) -> str:
 def limb_keypoints(marker_set, segment: tuple[int, int], child_joint: int) -> np.ndarray:
     """The keypoints of one sensor's limb: its two ends and every keypoint that moves with the
     limb's far joint or a joint below it (the hand's, the foot's)."""
-    below = {child_joint}
-    for j in range(NUM_JOINTS):                  # parents come before their children
-        if PARENTS[j] in below:
-            below.add(j)
-    return np.array(sorted(set(segment) | {k for k, j in enumerate(marker_set.joints) if j in below}))
+    below = ANCESTORS[:, child_joint]            # the far joint and every joint under it
+    return np.array(sorted(set(segment) | set(np.flatnonzero(below[marker_set.joints]))))
 
 
 def torso_length(canonical: np.ndarray, confidence: np.ndarray, torso: list[int]) -> float | None:
@@ -123,12 +122,11 @@ def check_keypoints(canonical: np.ndarray, confidence: np.ndarray, limb_directio
     F, M = confidence.shape
     scale = torso_length(canonical, confidence, torso) if len(torso) == len(TORSO) else None
     if scale is None or scale <= 0:
-        return KeypointCheck(np.zeros((F, M), bool), np.zeros((F, len(segments)), bool), np.zeros(F, bool))
+        return KeypointCheck.nothing(F, M)
     off, judged = _limbs_off(canonical, confidence, limb_directions, observed, segments, THRESHOLD * scale)
     if judged.sum() and off.sum() > MAX_OFF * judged.sum():
-        return KeypointCheck(np.zeros((F, M), bool), off, np.zeros(F, bool),
-                             note=f"the IMUs contradict {off.sum()} of {judged.sum()} limbs' keypoints: the "
-                             "calibration is suspect, so no keypoints were set aside")
+        return KeypointCheck.nothing(F, M, f"the IMUs contradict {off.sum()} of {judged.sum()} limbs' keypoints: "
+                                     "the calibration is suspect, so no keypoints were set aside")
     swapped = np.zeros(F, bool)
     if mirror is not None:
         off_m, judged_m = _limbs_off(canonical[:, mirror], confidence[:, mirror], limb_directions, observed,
@@ -152,4 +150,4 @@ def check_keypoints(canonical: np.ndarray, confidence: np.ndarray, limb_directio
     if swapped.any():
         notes.append(f"left and right keypoints exchanged in {swapped.sum()} frames where the IMUs show the "
                      f"detector took one for the other ({_frame_ranges(np.flatnonzero(swapped))})")
-    return KeypointCheck(mask, off, whole, swapped, "; ".join(notes) or None)
+    return KeypointCheck(mask, swapped, "; ".join(notes) or None)

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from core.calibration import Calibration, tilt_from_up
-from core.limb_planes import heading_of
 from core.capture import capture
+from core.limb_planes import heading_of
 from core.metrics import summary, torso_lean_mm
 from core.motion import load_motion
 from core.network import NETWORK_PATH
