@@ -25,6 +25,15 @@ foreshortening (a square-root-sensitive cue: 1 px of noise on an 80 px
 forearm held in the image plane is 9 degrees of lean). The planes need no depth.
 A take with too little motion gives large sigmas; the caller then keeps the
 two-frame calibration.
+
+Two uncertainties are reported. sigma_deg is white noise's, which averages out
+over the frames. bias_sigma_deg is a detector bias's that is constant over the
+take (each limb end moved by keypoint_bias in x and y), which does not: it
+says how faintly the take's geometry shows each angle. A performer in place
+near the image centre shows the pitch only through perspective, so a pixel of
+bias moves it many degrees (6.2 for 1.1 px on a held-out render whose pitch
+MediaPipe's keypoints put 19 degrees off), while one who moves about the
+picture pins it (0.6-2.7 degrees on 27 other renders).
 """
 from __future__ import annotations
 
@@ -55,6 +64,7 @@ class LimbPlaneFit:
     R_i2c: np.ndarray                    # (3, 3)
     limb_in_sensor: np.ndarray           # (N, 3) unit limb direction in each sensor frame
     sigma_deg: tuple[float, float, float]   # 1-sigma of (pitch, roll, heading); 0 for a given tilt
+    bias_sigma_deg: tuple[float, float, float]  # the same from a constant keypoint bias (keypoint_bias)
     frames: int                          # frames that entered the fit
     rms_deg: float                       # typical angle between a limb and its keypoints' plane
     usable: bool                         # every solved angle within MAX_SIGMA_DEG
@@ -150,7 +160,7 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
                     sensor_rots: np.ndarray, observed: np.ndarray, up_inertial: np.ndarray, R_i2c_start: np.ndarray,
                     limb_in_sensor_start: np.ndarray, tilt_deg: tuple[float, float] | None = None,
                     verticals: np.ndarray | None = None, mirror: np.ndarray | None = None,
-                    limb_prior_deg: np.ndarray | None = None) -> LimbPlaneFit:
+                    limb_prior_deg: np.ndarray | None = None, keypoint_bias: float = 0.0) -> LimbPlaneFit:
     """canonical_kp (F, M, 2), confidence (F, M); segments: per sensor the keypoint indices
     of its limb's two ends; sensor_rots (F, N, 3, 3) sensor -> inertial, observed (F, N);
     R_i2c_start, limb_in_sensor_start (N, 3): a first calibration to start from.
@@ -177,7 +187,7 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     s0 = np.asarray(limb_in_sensor_start, dtype=np.float64)
     s0 = s0 / np.linalg.norm(s0, axis=1, keepdims=True)
     if len(rows[0]) < 10 * N:
-        return LimbPlaneFit(0.0, 0.0, R_i2c_start, s0, (np.inf,) * 3, frames, np.nan, False,
+        return LimbPlaneFit(0.0, 0.0, R_i2c_start, s0, (np.inf,) * 3, (np.inf,) * 3, frames, np.nan, False,
                             f"too few frames with the limbs and sensors seen ({frames}) for the limb-plane fit")
     basis = [_tangent_basis(s) for s in s0]
     E1, E2 = np.stack([e[0] for e in basis]), np.stack([e[1] for e in basis])
@@ -207,13 +217,15 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     held_offsets = np.repeat(np.isfinite(prior), 2)
     prior_scale = RESIDUAL_FLOOR / np.radians(np.repeat(prior, 2)[held_offsets])
 
+    def residuals(x, rows_, vert_):
+        ups = np.broadcast_to(unpack(x)[0] @ up_i, (len(vert_), 3))
+        return np.concatenate([row_residuals(x, rows_),
+                               np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert_[:, 0], vert_[:, 1]),
+                               prior_scale * x[-2 * N:][held_offsets]])
+
     def solve(rows_, x0):
-        def residuals(x):
-            ups = np.broadcast_to(unpack(x)[0] @ up_i, (len(vert), 3))
-            return np.concatenate([row_residuals(x, rows_),
-                                   np.sqrt(VERTICAL_WEIGHT * N) * image_line_residual(ups, vert[:, 0], vert[:, 1]),
-                                   prior_scale * x[-2 * N:][held_offsets]])
-        return least_squares(residuals, x0, loss="soft_l1", f_scale=SOFT_L1_SCALE, x_scale=0.1)
+        return least_squares(lambda x: residuals(x, rows_, vert), x0, loss="soft_l1", f_scale=SOFT_L1_SCALE,
+                             x_scale=0.1)
 
     p0, r0 = tilt_from_up(R_i2c_start @ up_i)
     head0 = [heading_of(R_i2c_start, up_i)]
@@ -240,6 +252,9 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
         inv_sv2 = np.where(sv > 1e-9 * sv[0], 1.0 / sv ** 2, np.inf)
     sig = [float(np.degrees(np.sqrt(variance * np.sum(Vt[:, i] ** 2 * inv_sv2)))) for i in range(3 if solve_tilt else 1)]
     sigma = tuple(sig) if solve_tilt else (0.0, 0.0, sig[0])
+    bias = _bias_sigma(fit, lambda rows_, vert_: residuals(fit.x, rows_, vert_), fitted, vert, Vt, inv_sv2,
+                       keypoint_bias)
+    bias_sigma = tuple(bias[:3]) if solve_tilt else (0.0, 0.0, bias[0])
     R, s, pitch, roll = unpack(fit.x)
     pitch, roll = float(np.degrees(pitch)), float(np.degrees(roll))
     plane_sin = np.sum(normal * limbs_of(fit.x, *fitted[:2]), axis=1)
@@ -261,4 +276,41 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
         note += (f"; not used, the take's motion does not fix it within {MAX_SIGMA_DEG:.0f} deg"
                  + (" (the camera is taken as level: give calibration.pitch_deg / roll_deg in take.json if it "
                     "is not)" if solve_tilt else ""))
-    return LimbPlaneFit(pitch, roll, R, s, sigma, frames, rms, usable, note)
+    return LimbPlaneFit(pitch, roll, R, s, sigma, bias_sigma, frames, rms, usable, note)
+
+
+def _bias_sigma(fit, residuals, rows, vert: np.ndarray, Vt: np.ndarray, inv_sv2: np.ndarray,
+                bias: float) -> np.ndarray:
+    """1-sigma (radians -> degrees) of each solved parameter from a keypoint bias that is constant
+    over the take: each limb end, and each end of the verticals, moved by `bias` (Z=1 units) in x
+    and in y independently. White noise averages out over the frames; a constant bias does not,
+    and where the take's geometry shows an angle only faintly (a performer in place near the
+    image centre shows the pitch only through perspective) a pixel's bias moves it far.
+    residuals(rows, verticals): the fit's residuals at its solution; the response to each move
+    is linear, through the Jacobian's pseudo-inverse (Vt, inv_sv2 from its SVD), with the
+    soft-L1 loss's weight on each residual."""
+    if bias <= 0:
+        return np.zeros(len(fit.x))
+    base = residuals(rows, vert)
+    weight = (1.0 + (base / SOFT_L1_SCALE) ** 2) ** -0.75     # d(loss gradient) / d(residual), soft L1
+    solve = np.where(np.isfinite(inv_sv2), inv_sv2, 0.0)
+    step = 1e-4
+
+    def response(moved_rows, moved_vert):
+        change = weight * (residuals(moved_rows, moved_vert) - base) / step
+        return -(Vt.T @ (solve * (Vt @ (fit.jac.T @ change))))    # -(J^T J)^+ J^T dr
+    n_idx = rows[1]
+    moves = []
+    for n in np.unique(n_idx):
+        for end in (2, 3):                        # the limb's start or end keypoint
+            for axis in (0, 1):
+                moved = list(rows)
+                moved[end] = rows[end].copy()
+                moved[end][n_idx == n, axis] += step
+                moves.append(response(tuple(moved), vert))
+    for end in range(vert.shape[1] if len(vert) else 0):
+        for axis in (0, 1):
+            moved_vert = vert.copy()
+            moved_vert[:, end, axis] += step
+            moves.append(response(rows, moved_vert))
+    return np.degrees(bias * np.sqrt(np.sum(np.square(moves), axis=0)))
