@@ -23,8 +23,17 @@ from .video import probe
 
 DEFAULT_WINDOW = 5      # frames either side of each pose frame, averaged
 # How far the limb-plane fit's tilt strays with MediaPipe's keypoints on rendered takes
-# (pitch, roll; docs/evaluation.md), beyond its own sigma: the detector's bias.
+# (pitch, roll; docs/evaluation.md), beyond its own sigma: the detector's pose-dependent bias.
 DETECTOR_TILT_ERROR_DEG = (4.0, 1.0)
+# A keypoint bias constant over a take, each limb end in x and y (1-sigma): MediaPipe's median
+# offset per keypoint from ideal keypoints (training.eval_detector), RMS over the 8 limb keypoints
+# of 20 rendered takes (1.07 px; 1.48 on the four held-out renders). Through the take's geometry
+# (core.limb_planes, bias_sigma_deg) it says how faintly the take shows the tilt; where it and the
+# fit's noise move an angle by more than MAX_TILT_SIGMA_DEG, the take does not fix that angle and
+# the camera is taken as level about it (a performer in place at the image centre: 6.4 deg, and
+# MediaPipe read the pitch -15.3 for +4; 27 other renders, the performer moving about: 0.8-2.9).
+KEYPOINT_BIAS_PX = 1.1
+MAX_TILT_SIGMA_DEG = 5.0
 # "auto" decides level or tilted per angle as a choice between two models of where people
 # put cameras: level, or tilted by an angle of this spread (pitch, roll; 1-sigma degrees),
 # equally likely a priori (level_or_tilted).
@@ -200,7 +209,8 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     template = body if body is not None else load_template()
     sites = template.imu_sites(take.sites)
     markers = template.marker_set(kp.marker_set)
-    canon = kp.canonical(take.intrinsics(kp.width, kp.height))
+    intrinsics = take.intrinsics(kp.width, kp.height)
+    canon = kp.canonical(intrinsics)
     sensors, held_kp = {}, {}
     for pose, what, frame in (("apose", "A-pose", int(apose_frame)), ("tpose", "T-pose", int(tpose_frame))):
         idx = _pose_window(frame, len(kp), window, what, take)
@@ -239,24 +249,42 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
-                          first, tilt, np.array(verticals).reshape(-1, 2, 2))
-    notes.append(fit.note)
+                          first, tilt, np.array(verticals).reshape(-1, 2, 2), KEYPOINT_BIAS_PX / intrinsics.fx)
+    bias_note = "" if not np.isfinite(fit.bias_sigma_deg).all() else \
+        (f"; a keypoint bias of {KEYPOINT_BIAS_PX:g} px constant over the take would move them by "
+         + ("" if given else f"{fit.bias_sigma_deg[0]:.1f} / {fit.bias_sigma_deg[1]:.1f} / ")
+         + f"{fit.bias_sigma_deg[2]:.1f} deg")
+    notes.append(fit.note + bias_note)
     tilt = tilt or (0.0, 0.0)
     if fit.usable and not given:
-        # The fit's own sigma does not know the detector's bias: an angle is applied only when
-        # it stands out of the combined uncertainty; otherwise the camera is level about it.
-        sigma = tuple(float(np.hypot(s, e)) for s, e in zip(fit.sigma_deg[:2], DETECTOR_TILT_ERROR_DEG))
+        # The fit's own sigma is white noise's, which averages out over the frames; a keypoint
+        # bias constant over the take does not (fit.bias_sigma_deg), and the detector's
+        # pose-dependent bias adds to both. An angle is applied only where the take fixes it
+        # (the first two within MAX_TILT_SIGMA_DEG) and it stands out of all three; otherwise
+        # the camera is level about it.
+        geometric = [float(np.hypot(s, b)) for s, b in zip(fit.sigma_deg[:2], fit.bias_sigma_deg[:2])]
+        sigma = tuple(float(np.hypot(g, e)) for g, e in zip(geometric, DETECTOR_TILT_ERROR_DEG))
+        fixed = [g <= MAX_TILT_SIGMA_DEG for g in geometric]
         estimate = (fit.pitch_deg, fit.roll_deg)
         fit_pitch = (estimate[0], sigma[0])
         tilt = estimate if tilt_mode == "estimate" else \
-            tuple(v if abs(v) > level_or_tilted(s, p) else 0.0 for v, s, p in zip(estimate, sigma, TILT_PRIOR_DEG))
+            tuple(v if ok and abs(v) > level_or_tilted(s, p) else 0.0
+                  for v, s, p, ok in zip(estimate, sigma, TILT_PRIOR_DEG, fixed))
         source = "estimated" if any(tilt) else "level"
         if tilt_mode == "auto":
             notes.append(f"camera tilt used: pitch {tilt[0]:+.1f} deg, roll {tilt[1]:+.1f} deg (an estimate "
                          f"within {level_or_tilted(sigma[0], TILT_PRIOR_DEG[0]):.1f} / "
                          f"{level_or_tilted(sigma[1], TILT_PRIOR_DEG[1]):.1f} deg of level, where a level camera "
                          f"explains it better, is taken as level; uncertainty +-{sigma[0]:.1f} / {sigma[1]:.1f} deg "
-                         "with the detector's bias)")
+                         f"with the detector's bias)")
+        for what, ok, moved in zip(("pitch", "roll"), fixed, geometric):
+            if not ok:
+                used = "the camera is taken as level about it" if tilt_mode == "auto" else \
+                    "it is used as it is, as calibration.tilt says"
+                notes.append(f"the take does not fix the camera's {what}: a keypoint bias of {KEYPOINT_BIAS_PX:g} "
+                             f"px constant over the take, with the fit's noise, moves the estimate by {moved:.1f} "
+                             f"deg (a performer who stays near the image centre shows it only through "
+                             f"perspective); {used}: give calibration.{what}_deg in take.json if you know it")
         if tilt != estimate:
             fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers,
                                   template.rest_joints, first, tilt, np.zeros((0, 2, 2)))
@@ -390,7 +418,8 @@ def limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
 
 
 def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offset: float, sites, markers,
-                    rest_joints: np.ndarray, first: Calibration, tilt, verticals: np.ndarray) -> LimbPlaneFit:
+                    rest_joints: np.ndarray, first: Calibration, tilt, verticals: np.ndarray,
+                    keypoint_bias: float = 0.0) -> LimbPlaneFit:
     """core.limb_planes over the whole take, started from the two-frame calibration `first`.
     Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb); sensors
     held in the canonical poses keep their limb direction near the two frames'
@@ -399,14 +428,14 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
     segments = limb_segments(markers, sites)
     use = [n for n, seg in enumerate(segments) if seg is not None]
     if not use:
-        return LimbPlaneFit(0.0, 0.0, first.R_i2c, np.full((len(segments), 3), np.nan), (np.inf,) * 3, 0, np.nan,
-                            False, "no sensor on a limb the keypoints show: no limb-plane fit")
+        return LimbPlaneFit(0.0, 0.0, first.R_i2c, np.full((len(segments), 3), np.nan), (np.inf,) * 3,
+                            (np.inf,) * 3, 0, np.nan, False, "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
     prior = np.array([HELD_LIMB_PRIOR_DEG if _held_canonically(first, sites.names[n]) else np.inf for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
                           imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
-                          markers.mirror_permutation(), prior)
+                          markers.mirror_permutation(), prior, keypoint_bias)
     limbs = np.full((len(segments), 3), np.nan)
     limbs[use] = fit.limb_in_sensor
     fit.limb_in_sensor = limbs

@@ -38,7 +38,8 @@ def test_deviating_poses_and_tilted_camera(tmp_path, template, seed, camera, giv
         # take.json says tilt "estimate": the estimate is used as it is.
         assert c.tilt_source == "estimated"
         assert abs(c.pitch_deg - pitch) < 2.0 and abs(c.roll_deg - roll) < 2.0
-        # The reported uncertainty: the fit's own and the detector's bias (DETECTOR_TILT_ERROR_DEG).
+        # The reported uncertainty: the fit's own, a constant keypoint bias's (KEYPOINT_BIAS_PX) and
+        # the detector's pose-dependent bias (DETECTOR_TILT_ERROR_DEG).
         assert c.tilt_sigma_deg[0] < 5.0 and c.tilt_sigma_deg[1] < 2.0
         assert any("limb-plane fit" in n and "camera pitch" in n for n in result.notes)
     # Deviations are reported per limb, not warned about.
@@ -52,7 +53,8 @@ def test_deviating_poses_and_tilted_camera(tmp_path, template, seed, camera, giv
                                              (-4.0, 4.0, (0.0, 4.0)), (7.0, 0.0, (7.0, 0.0))])
 def test_auto_tilt_uses_only_an_estimate_that_stands_out(tmp_path, template, pitch, roll, used):
     """The default ("auto"): an angle that a level camera explains better than a tilted one
-    (uncertainty: the fit's and the detector's bias, about 4 degrees of pitch and 1 of roll;
+    (uncertainty: the fit's, a constant keypoint bias's and the detector's pose-dependent bias,
+    here about 4.2 degrees of pitch and 1.1 of roll;
     cameras tilted by 8 degrees of pitch and 3 of roll a priori) is taken as level."""
     deviating_take(tmp_path / "take", template, pitch, roll, seed=3, noise_px=1.0, tilt_mode="auto")
     result = calibrate_take(load_take(tmp_path / "take"))
@@ -63,6 +65,28 @@ def test_auto_tilt_uses_only_an_estimate_that_stands_out(tmp_path, template, pit
     note = next(n for n in result.notes if n.startswith("limb-plane fit"))   # the estimate itself is reported
     estimate = [float(v) for v in re.findall(r"camera pitch ([-+]\d+\.\d).*roll ([-+]\d+\.\d)", note)[0]]
     assert np.allclose(estimate, (pitch, roll), atol=2.0)
+
+
+def test_a_tilt_the_take_does_not_fix_against_a_keypoint_bias_is_taken_as_level(tmp_path, template,
+                                                                                monkeypatch):
+    """Where a keypoint bias constant over the take would move an angle by more than
+    MAX_TILT_SIGMA_DEG (a performer in place near the image centre shows the pitch only through
+    perspective: on a held-out render a 1.1 px bias moved it 6.2 degrees, and MediaPipe's
+    keypoints read -15.3 for +4), the camera is taken as level about it and the notes say so
+    and what to give. Here the bias assumed is raised until the take's geometry cannot fix the
+    pitch against it."""
+    import core.take_calibration as tc
+    monkeypatch.setattr(tc, "KEYPOINT_BIAS_PX", 12.0)
+    deviating_take(tmp_path / "take", template, 10.0, 0.0, seed=3, noise_px=1.0, tilt_mode="auto")
+    result = calibrate_take(load_take(tmp_path / "take"))
+    c = result.calibration
+    assert c.pitch_deg == 0.0 and c.tilt_source == "level"
+    note = next(n for n in result.notes if n.startswith("the take does not fix the camera's pitch"))
+    assert "12 px" in note and "calibration.pitch_deg" in note
+    moved = float(re.findall(r"moves the estimate by (\d+\.\d) deg", note)[0])
+    assert moved > tc.MAX_TILT_SIGMA_DEG
+    fit_note = next(n for n in result.notes if n.startswith("limb-plane fit"))
+    assert abs(float(re.findall(r"camera pitch ([-+]\d+\.\d)", fit_note)[0]) - 10.0) < 2.0   # the estimate, reported
 
 
 def test_a_take_without_motion_keeps_the_two_frame_calibration(tmp_path, template):
