@@ -177,7 +177,9 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     keypoint's noise (RESIDUAL_FLOOR); inf (the default) leaves it free. Free, the limb
     directions and the camera's pitch nearly trade against each other (a limb that hangs
     turns with the camera's tilt or with its own axis alike), so the keypoints' bias goes
-    into both; a start that does not depend on the tilt (the canonical held frames) pins them."""
+    into both; a start that does not depend on the tilt (the canonical held frames) pins them.
+    keypoint_bias (Z=1 units): the constant keypoint bias behind bias_sigma_deg (_bias_sigma);
+    0 reports none."""
     up_i = np.asarray(up_inertial, dtype=np.float64) / np.linalg.norm(up_inertial)
     N = len(segments)
     rows = _plane_rows(canonical_kp, confidence, segments, observed)
@@ -281,7 +283,7 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
 
 def _bias_sigma(fit, residuals, rows, vert: np.ndarray, Vt: np.ndarray, inv_sv2: np.ndarray,
                 bias: float) -> np.ndarray:
-    """1-sigma (radians -> degrees) of each solved parameter from a keypoint bias that is constant
+    """1-sigma (degrees) of each solved parameter from a keypoint bias that is constant
     over the take: each limb end, and each end of the verticals, moved by `bias` (Z=1 units) in x
     and in y independently. White noise averages out over the frames; a constant bias does not,
     and where the take's geometry shows an angle only faintly (a performer in place near the

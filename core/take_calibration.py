@@ -276,7 +276,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
                          f"within {level_or_tilted(sigma[0], TILT_PRIOR_DEG[0]):.1f} / "
                          f"{level_or_tilted(sigma[1], TILT_PRIOR_DEG[1]):.1f} deg of level, where a level camera "
                          f"explains it better, is taken as level; uncertainty +-{sigma[0]:.1f} / {sigma[1]:.1f} deg "
-                         f"with the detector's bias)")
+                         "with the detector's bias)")
         for what, ok, moved in zip(("pitch", "roll"), fixed, geometric):
             if not ok:
                 used = "the camera is taken as level about it" if tilt_mode == "auto" else \
@@ -429,7 +429,8 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
     use = [n for n, seg in enumerate(segments) if seg is not None]
     if not use:
         return LimbPlaneFit(0.0, 0.0, first.R_i2c, np.full((len(segments), 3), np.nan), (np.inf,) * 3,
-                            (np.inf,) * 3, 0, np.nan, False, "no sensor on a limb the keypoints show: no limb-plane fit")
+                            (np.inf,) * 3, 0, np.nan, False,
+                            "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
     prior = np.array([HELD_LIMB_PRIOR_DEG if _held_canonically(first, sites.names[n]) else np.inf for n in use])
