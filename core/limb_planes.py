@@ -33,7 +33,7 @@ says how faintly the take's geometry shows each angle. A performer in place
 near the image centre shows the pitch only through perspective, so a pixel of
 bias moves it many degrees (6.2 for 1.1 px on a held-out render whose pitch
 MediaPipe's keypoints put 19 degrees off), while one who moves about the
-picture pins it (0.6-2.7 degrees on 27 other renders).
+picture pins it (0.6-3.0 degrees on 27 other renders).
 """
 from __future__ import annotations
 

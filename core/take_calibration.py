@@ -31,7 +31,7 @@ DETECTOR_TILT_ERROR_DEG = (4.0, 1.0)
 # (core.limb_planes, bias_sigma_deg) it says how faintly the take shows the tilt; where it and the
 # fit's noise move an angle by more than MAX_TILT_SIGMA_DEG, the take does not fix that angle and
 # the camera is taken as level about it (a performer in place at the image centre: 6.4 deg, and
-# MediaPipe read the pitch -15.3 for +4; 27 other renders, the performer moving about: 0.8-2.9).
+# MediaPipe read the pitch -15.3 for +4; 27 other renders, the performer moving about: 0.8-3.1).
 KEYPOINT_BIAS_PX = 1.1
 MAX_TILT_SIGMA_DEG = 5.0
 # "auto" decides level or tilted per angle as a choice between two models of where people

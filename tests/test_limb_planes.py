@@ -14,8 +14,7 @@ PITCH, HEADING = 10.0, 0.7
 UP_INERTIAL = np.array([0.0, 0.0, 1.0])
 
 
-def hanging_limbs(seed: int, drift: float, frames: int = 300, fps: float = 30.0, roam: float = 1.0,
-                  swing_axes=(0.6, 0.18, 0.6), width: float = 1.0):
+def hanging_limbs(seed: int, drift: float, frames: int = 300, fps: float = 30.0):
     """Four limbs (two 0.25 m forearms, two 0.4 m shins) hanging from points 4 m in front of a
     camera pitched PITCH degrees down, swinging up to about 35 degrees, their sensors mounted
     at random. Keypoints (Z=1 plane) with 0.002 of noise and, per keypoint coordinate, a slow
@@ -30,13 +29,12 @@ def hanging_limbs(seed: int, drift: float, frames: int = 300, fps: float = 30.0,
     limb_in_sensor = np.einsum("nji,j->ni", mount, [0.0, 1.0, 0.0])       # the bone's axis: its y, down at rest
     t = np.arange(frames) / fps
     freq, phase = rng.uniform(0.2, 0.9, (n, 3)), rng.uniform(0, 2 * np.pi, (n, 3))
-    swing = np.sin(2 * np.pi * freq[None] * t[:, None, None] + phase[None]) * np.asarray(swing_axes)
+    swing = 0.6 * np.sin(2 * np.pi * freq[None] * t[:, None, None] + phase[None]) * [1.0, 0.3, 1.0]
     bones = axis_angle_to_matrix(swing)                                   # (F, n, 3, 3) in the level camera
     sensors = np.einsum("ij,fnjk,nlk->fnil", R_i2c.T @ tilt, bones, mount)  # sensor -> inertial
     direction = np.einsum("ij,fnjk,nk->fni", R_i2c, sensors, limb_in_sensor)
     near = np.array([[-0.3, 0.1, 4.0], [0.3, 0.1, 4.0], [-0.1, 0.5, 4.0], [0.1, 0.5, 4.0]])
-    near[:, 0] *= width
-    near = near + roam * np.stack([0.3 * np.sin(0.4 * t), 0 * t, 0.5 * np.sin(0.3 * t)], 1)[:, None]
+    near = near + np.stack([0.3 * np.sin(0.4 * t), 0 * t, 0.5 * np.sin(0.3 * t)], 1)[:, None]
     far = near + np.array([0.25, 0.25, 0.4, 0.4])[None, :, None] * direction
     kp = np.empty((frames, 2 * n, 2))
     kp[:, 0::2], kp[:, 1::2] = near[..., :2] / near[..., 2:], far[..., :2] / far[..., 2:]
@@ -89,7 +87,7 @@ def test_the_bias_sigma_is_how_far_a_constant_keypoint_bias_moves_the_fit():
     """White noise averages out over a take's frames, a keypoint bias constant over the take
     does not: fit_limb_planes reports how far such a bias (keypoint_bias, each limb end moved
     in x and y) moves each angle, from its Jacobian. Moving the limb ends by random constant
-    offsets of that size and refitting moves the pitch, roll and heading by about that much
+    offsets of that size and refitting moves the pitch and roll by about that much
     (measured over six draws: pitch 2.15 and roll 1.72 degrees, for a predicted 1.97 each)."""
     kp, conf, segments, sensors, _, limb_in_sensor = hanging_limbs(2, 0.0)
     args = (conf, segments, sensors, np.ones(sensors.shape[:2], bool), UP_INERTIAL,
@@ -105,3 +103,22 @@ def test_the_bias_sigma_is_how_far_a_constant_keypoint_bias_moves_the_fit():
     rms = np.sqrt(np.mean(np.square(moved), axis=0))
     assert 0.6 < rms[0] / base.bias_sigma_deg[0] < 1.6 and 0.6 < rms[1] / base.bias_sigma_deg[1] < 1.6
     assert base.bias_sigma_deg[0] > 3 * base.sigma_deg[0]       # here the bias, not the noise, sets the pitch
+
+
+def test_verticals_and_a_given_tilt_in_the_bias_sigma():
+    """A standing performer's vertical pins the roll against the limbs' bias, but its own two
+    ends can be biased too, so the roll's bias sigma drops and stays above zero; with the tilt
+    given only the heading is solved, and only its bias sigma is reported (measured: the roll's
+    1.97 degrees without the vertical, 0.68 with it)."""
+    kp, conf, segments, sensors, R_i2c, limb_in_sensor = hanging_limbs(2, 0.0)
+    args = (conf, segments, sensors, np.ones(sensors.shape[:2], bool), UP_INERTIAL,
+            i2c_from_tilt(0.0, 0.0, HEADING + 0.05, UP_INERTIAL), limb_in_sensor)
+    up = R_i2c @ UP_INERTIAL                                      # the world's up, camera frame
+    feet = np.array([0.0, 0.9, 4.0])
+    ends = np.stack([feet, feet + 1.4 * up])
+    vertical = (ends[:, :2] / ends[:, 2:])[None]                  # (1, 2, 2), lower end first
+    free = fit_limb_planes(kp, *args, keypoint_bias=0.003)
+    pinned = fit_limb_planes(kp, *args, verticals=vertical, keypoint_bias=0.003)
+    assert 0.0 < pinned.bias_sigma_deg[1] < 0.7 * free.bias_sigma_deg[1]
+    given = fit_limb_planes(kp, *args[:6], limb_in_sensor, (PITCH, 0.0), keypoint_bias=0.003)
+    assert given.bias_sigma_deg[:2] == (0.0, 0.0) and given.bias_sigma_deg[2] > 0.0
