@@ -74,7 +74,8 @@ CMU_ASF = JointMap("cmu_asf", _side({
     "{s}_hand": ("{S}hand", "{S}hand"),
 }, "l", "r"), reference="rest")
 
-# CMU retargeted to Reallusion CC_Base (the bvh_cc_base clips): frame 0 is a T-pose.
+# CMU retargeted to Reallusion CC_Base (the bvh_cc_base clips): frame 0 is a T-pose in some files
+# only; training.sources passes a standing reference (retarget's `reference`).
 CC_BASE = JointMap("cc_base", _side({
     "pelvis": ("CC_Base_Pelvis", "CC_Base_Pelvis"),
     "spine1": ("CC_Base_Waist", "CC_Base_Waist"),
@@ -90,8 +91,9 @@ CC_BASE = JointMap("cc_base", _side({
     "{s}_wrist": ("CC_Base_{S}_Hand", "CC_Base_{S}_Hand"), "{s}_hand": ("CC_Base_{S}_Mid1", "CC_Base_{S}_Hand"),
 }, "L", "R"))
 
-# Bandai Namco Research Motion Dataset (22 bones, 30 fps). No T-pose frame:
-# the first frame (standing) is the reference.
+# Bandai Namco Research Motion Dataset (22 bones, 30 fps). No T-pose frame, and the zero pose
+# puts every bone along its parent's X: the reference is a standing first frame (training.sources
+# passes one, retarget's `reference`; else the clip's own first frame).
 BANDAI_NAMCO = JointMap("bandai_namco", _side({
     "pelvis": ("Hips", "Hips"),
     "spine1": ("Spine", "Spine"),
@@ -185,13 +187,24 @@ def _leg_length(J: np.ndarray) -> float:
                           np.linalg.norm(J[i(f"{s}_knee")] - J[i(f"{s}_ankle")]) for s in ("left", "right")]))
 
 
-def retarget(src: SourceMotion, jmap: JointMap, rest_joints: np.ndarray, fps: float = TARGET_FPS) -> Motion:
+def retarget(src: SourceMotion, jmap: JointMap, rest_joints: np.ndarray, fps: float = TARGET_FPS,
+             reference: SourceMotion | None = None) -> Motion:
+    """reference: a standing frame (its first) of a skeleton with src's mapped joints and bone axes,
+    for a source whose zero pose is no pose and whose first frame may be far from standing (CC_Base
+    and Bandai Namco: each bone along its parent's Y or X; Bandai's kicks and punches begin in a
+    guard, some CC_Base clips with a bent arm). The smallest turns A_j then start from a neutral
+    stand, so each limb's twist is the performer's: from a guard's first frame they turned the
+    forearm's frame about itself, and the elbows lay 108-139 degrees outside their limits
+    (core.joint_limits) on every frame of those clips (training.sources, CC_BASE_STANDING)."""
     rest = np.asarray(rest_joints, dtype=np.float64)
     F = len(src)
     P = mapped_positions(src, jmap)                                   # (F, 24, 3)
     drivers = [src.index(jmap.joints[n][1]) for n in JOINT_NAMES]
     R_src = src.rotations[:, drivers]                                 # (F, 24, 3, 3)
-    if jmap.reference == "rest":
+    if reference is not None:                                         # (SourceMotion.index names a missing joint)
+        R_ref = reference.rotations[0, [reference.index(jmap.joints[n][1]) for n in JOINT_NAMES]]
+        P_ref = mapped_positions(reference, jmap)[0]
+    elif jmap.reference == "rest":
         if src.rest_positions is None:
             raise ValueError(f"{src.source}: joint map {jmap.name} needs the skeleton's zero pose")
         R_ref = np.tile(np.eye(3), (len(JOINT_NAMES), 1, 1))         # zero pose: every frame at identity
@@ -221,7 +234,7 @@ def retarget(src: SourceMotion, jmap: JointMap, rest_joints: np.ndarray, fps: fl
             A[j] = nearest_rotation((unit_s * w).T @ (target / length))
     G = R_src @ np.swapaxes(R_ref, -1, -2) @ A                        # (F, 24, 3, 3)
     local = global_to_local(G)
-    scale = _leg_length(rest) / _leg_length(P_ref)
+    scale = _leg_length(rest) / _leg_length(P_ref if reference is None else P[0])   # the performer's legs
     trans = P[:, 0] * scale - rest[0]
     motion = Motion(local, trans, src.fps, rest, "world",
                     {"source": src.source, "joint_map": jmap.name, "scale": scale})

@@ -170,3 +170,66 @@ def test_data_card_keeps_the_sections_other_tools_wrote(tmp_path):
     assert "| cmu | bvh_cc_base | train | 1 | 0.0 | 0.0 | 0 |" in text
     assert "1 bvh_daz clip left out as bvh_cc_base holds it (08_01)" in text
     assert sources.clip_seconds(daz) == pytest.approx(150 / 120.0)
+
+
+# ---- the standing reference frames (CC_Base; Bandai Namco, evaluation only) ----
+
+needs_bandai = pytest.mark.skipif(not sources.BANDAI_STANDING.is_file(), reason="no ../shared/mocap/bandai_namco")
+needs_cc_base = pytest.mark.skipif(not sources.CC_BASE_STANDING.is_file(), reason="no ../shared/mocap/cmu/bvh_cc_base")
+
+
+def outside_limits_deg(m) -> np.ndarray:
+    """(F, 23) degrees from each joint's local rotation to the nearest inside core.joint_limits."""
+    from core.joint_limits import clip_to_limits
+    from core.rotations import angle_between, euler_to_matrix_per_joint, matrix_to_euler_per_joint
+    from core.skeleton import EULER_ORDER
+    local = m.local_rots[:, 1:]
+    inside = euler_to_matrix_per_joint(clip_to_limits(matrix_to_euler_per_joint(local, EULER_ORDER[1:])),
+                                       EULER_ORDER[1:])
+    return np.degrees(angle_between(local, inside))
+
+
+@needs_bandai
+def test_a_clip_that_begins_in_a_guard_keeps_its_elbows_inside_their_limits(template):
+    """The punching clip begins in a boxing guard. Retargeted from that first frame, the smallest
+    turns set each forearm's twist, and the elbows lay far outside their hinge on every frame (the
+    renders' IMUs then carried that twist); from the standing reference every joint stays inside,
+    and the joints are where the clip puts them either way."""
+    from core.retarget import BANDAI_NAMCO
+    path = sources.MOCAP / "bandai_namco" / "data" / "dataset-1_punch_normal_001.bvh"
+    own = retarget(bvh.read_bvh_motion(path), BANDAI_NAMCO, template.rest_joints)
+    standing = sources.retarget_bandai(path, template.rest_joints)
+    elbows = [JOINT_INDEX["left_elbow"] - 1, JOINT_INDEX["right_elbow"] - 1]
+    assert np.median(outside_limits_deg(own)[:, elbows]) > 90
+    assert np.percentile(outside_limits_deg(standing), 99) < 5
+    limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]
+    rel = lambda m: m.joints[:, limbs] - m.joints[:, :1]                          # noqa: E731
+    assert np.abs(rel(standing) - rel(own)).max() < 0.03
+
+
+def test_a_reference_without_the_maps_joints_is_refused(template):
+    from dataclasses import replace
+    from core.retarget import CC_BASE
+    src = bvh.read_bvh_motion(DATA / "001_01_first150.bvh")
+    other = replace(src, names=[n + "_x" for n in src.names], source="other.bvh")
+    with pytest.raises(KeyError, match="other.bvh: no joint"):
+        retarget(src, CC_BASE, template.rest_joints, reference=other)
+
+
+@needs_cc_base
+def test_a_cc_base_clip_that_begins_with_a_bent_arm_keeps_its_joints_inside_their_limits(template):
+    """001_01 begins with the left arm bent (no T-pose frame): from that frame its left elbow lay
+    far outside its hinge on every frame of the training clip; through load_clip, from the
+    standing reference, every joint stays inside, the joints where the clip puts them."""
+    from core.retarget import CC_BASE
+    clip = {c.name: c for c in sources.catalogue() if c.kind == "bvh_cc_base"}["001_01"]
+    own = retarget(bvh.read_bvh_motion(clip.path), CC_BASE, template.rest_joints).slice(1, None)
+    standing = sources.load_clip(clip, use_cache=False)
+    plausible(standing, template)
+    elbow = JOINT_INDEX["left_elbow"] - 1
+    assert np.median(outside_limits_deg(own)[:, elbow]) > 90
+    assert np.median(outside_limits_deg(standing)[:, elbow]) < 1
+    assert (outside_limits_deg(standing) > 20).mean() < 0.01          # 4.6 % of joint-frames from its own
+    limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]
+    rel = lambda m: m.joints[:, limbs] - m.joints[:, :1]                          # noqa: E731
+    assert np.abs(rel(standing) - rel(own)).max() < 0.03

@@ -205,17 +205,41 @@ def read_daz_bvh(path) -> tuple[SourceMotion, object]:
     return _sliced(src, _lead_in(src, daz)), DAZ if daz else CMU_ASF_BVH
 
 
+# Standing first frames, arms and legs hanging: the retarget's reference (core.retarget.retarget)
+# for sources whose zero pose is no pose. A clip's own first frame may be a guard, a bent arm or
+# a T-pose, and the smallest turns from it set each limb's twist: from their own first frames the
+# CC_Base clips had 11.7 % of joint-frames more than 20 degrees outside core.joint_limits (a third
+# of the training clips), 0.27 % from this one; Bandai Namco's kicks and punches had their elbows
+# 108-139 degrees outside on every frame, none from BANDAI_STANDING.
+CC_BASE_STANDING = MOCAP / "cmu" / "bvh_cc_base" / "002" / "002_01.bvh"
+BANDAI_STANDING = MOCAP / "bandai_namco" / "data" / "dataset-1_walk_normal_001.bvh"
+
+
+def retarget_bandai(path: Path, rest: np.ndarray) -> Motion:
+    """A Bandai Namco clip on the template, its limbs' twists taken from BANDAI_STANDING's first
+    frame where the clip has that skeleton (the same joints and offsets), else from its own first
+    frame (core.retarget.retarget's reference)."""
+    src = read_bvh_motion(path)
+    standing = read_bvh_motion(BANDAI_STANDING) if BANDAI_STANDING.exists() else None
+    same = standing is not None and standing.names == src.names and \
+        np.allclose(standing.rest_positions, src.rest_positions, atol=1e-4)
+    return retarget(src, BANDAI_NAMCO, rest, reference=standing if same else None)
+
+
 def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
     """The clip retargeted onto the template at 60 fps (cached)."""
-    cache = CACHE / f"{clip.source}_{clip.name}.npz"
+    # ("_standing": CC_Base and Bandai Namco clips retargeted from a standing reference since 2026-12-22)
+    standing = clip.kind in ("bvh_cc_base", "bvh_bandai")
+    cache = CACHE / f"{clip.source}_{clip.name}{'_standing' if standing else ''}.npz"
     if use_cache and cache.exists():
         return load_motion(cache)
     rest = load_template().rest_joints
     if clip.kind == "asf_amc":
         m = retarget(read_asf_amc(clip.asf, clip.path, clip.fps), CMU_ASF, rest)
     elif clip.kind == "bvh_cc_base":
-        # Frame 0 is the prepended T-pose: the retarget's reference; then drop it.
-        m = retarget(read_bvh_motion(clip.path), CC_BASE, rest)
+        # The reference is CC_BASE_STANDING's first frame. Frame 0 is a prepended T-pose in some
+        # files (12 of the 41), not in others: dropped either way.
+        m = retarget(read_bvh_motion(clip.path), CC_BASE, rest, reference=read_bvh_motion(CC_BASE_STANDING))
         m = m.slice(1, len(m))
     elif clip.kind == "bvh_daz":
         src, jmap = read_daz_bvh(clip.path)
@@ -225,7 +249,7 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
         from .fbx_motion import read_fbx_motion
         m = retarget(read_fbx_motion(clip.path, clip.path.with_name("Base.fbx")), KEIJIRO_NEO, rest)
     else:
-        m = retarget(read_bvh_motion(clip.path), BANDAI_NAMCO, rest)
+        m = retarget_bandai(clip.path, rest)
     # Put the floor at y = 0: the lowest foot point over the clip.
     feet = m.joints[:, [10, 11, 7, 8], 1]
     m.trans[:, 1] -= feet.min() - 0.05
@@ -238,12 +262,14 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
 WINDOW_S = 6.0        # GenerationConfig's default window (seq_len 360 at 60 fps)
 KIND_NOTES = {
     "asf_amc": "CMU's original ASF skeletons and AMC motions",
-    "bvh_cc_base": "CMU retargeted to Reallusion's CC_Base rig (BVH, 60 fps, a T-pose frame first)",
+    "bvh_cc_base": "CMU retargeted to Reallusion's CC_Base rig (BVH, 60 fps; a T-pose frame first in some files, "
+                   "dropped); retargeted from 002_01's standing first frame (CC_BASE_STANDING)",
     "bvh_daz": "the widely shared Daz-named BVH conversion of CMU (120 fps; 16_01 and 16_02 on the ASF-named "
                "skeleton at 30 fps); the T-pose frame and the blend out of it are dropped",
     "fbx_keijiro": "keijiro/CMUMocap's FBX clips (30 fps, its Neo rig; read with Blender's FBX importer, "
                    "training/fbx_motion.py)",
-    "bvh_bandai": "Bandai Namco Research Motion Dataset 1 (BVH, 30 fps)",
+    "bvh_bandai": "Bandai Namco Research Motion Dataset 1 (BVH, 30 fps); retargeted from the standing first frame "
+                  "of walk_normal_001 where a clip has its skeleton (BANDAI_STANDING), else from its own first frame",
 }
 
 
