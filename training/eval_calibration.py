@@ -1,6 +1,7 @@
 """How good is the calibration on rendered takes with a known truth, and what does it cost the capture?
 
     python -m training.eval_calibration takes/varied/* [--json calibration_eval.json] [--workers 2]
+        [--weights W] [--exact-only | --own-only] [--no-capture]
 
 For each take (a folder with gt.json and gt.npz, as training.render_take and
 training.varied_set write them), in a temporary copy so the take itself is not
@@ -49,7 +50,7 @@ def _score(take_dir: Path, workers: int, weights=NETWORK_PATH) -> dict:
 
 
 def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only: bool = False,
-                  capture: bool = True) -> dict:
+                  capture: bool = True, own_only: bool = False) -> dict:
     truth = json.loads((take / "gt.json").read_text())
     R_true = np.array(truth["R_i2c"])
     pitch_true, roll_true = tilt_from_up(R_true @ UP_INERTIAL)
@@ -69,6 +70,8 @@ def evaluate_take(take: Path, workers: int = 2, weights=NETWORK_PATH, exact_only
             return row
         if not exact_only:
             row["own"] = _score(own, workers, weights)
+        if own_only:
+            return row
         exact = Path(tmp) / "exact"
         shutil.copytree(take, exact, ignore=shutil.ignore_patterns("calibration.json", "hybridcap_motion.npz"))
         Calibration(R_true, {s: np.array(R) for s, R in truth["R_s2b"].items()}, offset_s=truth["imu_offset_s"],
@@ -110,14 +113,19 @@ def main(argv=None) -> int:
     ap.add_argument("--weights", type=Path, default=NETWORK_PATH, help="network weights (default: the shipped)")
     ap.add_argument("--exact-only", action="store_true", help="capture only with the true calibration "
                     "(to compare networks)")
+    ap.add_argument("--own-only", action="store_true", help="capture only with the take's own calibration "
+                    "(to compare networks as the product runs them)")
     ap.add_argument("--no-capture", action="store_true", help="the calibration against its truth only")
     args = ap.parse_args(argv)
+    if args.exact_only and args.own_only:
+        ap.error("--exact-only and --own-only leave nothing to capture: give one")
     rows = []
     for take in args.takes:
         if not (take / "gt.json").exists():
             print(f"skipped {take}: no gt.json")
             continue
-        rows.append(evaluate_take(take, args.workers, args.weights, args.exact_only, not args.no_capture))
+        rows.append(evaluate_take(take, args.workers, args.weights, args.exact_only, not args.no_capture,
+                                  args.own_only))
         r = rows[-1]
         own = f"MPJPE {r['own']['mpjpe_mm']:.1f} mm " if "own" in r else ""
         exact = f"(true calibration {r['exact']['mpjpe_mm']:.1f})" if "exact" in r else ""
