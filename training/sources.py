@@ -172,8 +172,8 @@ def catalogue() -> list[Clip]:
 def duplicate_trials() -> list[tuple[Clip, Clip]]:
     """(clip left out, clip kept) for each CMU trial that two conversions hold. The Daz BVH
     collection repeats 02_01-02_04, 03_01, 03_02, 06_01 and 07_01-07_12 of bvh_cc_base and
-    05_01 of asf_amc; the earlier conversions are kept (the CC_Base clips have their T-pose
-    frame, and asf_amc is the original)."""
+    05_01 of asf_amc; the earlier conversions are kept (the CC_Base clips were thought to begin
+    with a T-pose, 12 of the 41 do; asf_amc is the original)."""
     return _dedup(_all_clips())[1]
 
 
