@@ -199,10 +199,10 @@ def retarget(src: SourceMotion, jmap: JointMap, rest_joints: np.ndarray, fps: fl
     rest = np.asarray(rest_joints, dtype=np.float64)
     F = len(src)
     P = mapped_positions(src, jmap)                                   # (F, 24, 3)
-    drivers = [src.index(jmap.joints[n][1]) for n in JOINT_NAMES]
-    R_src = src.rotations[:, drivers]                                 # (F, 24, 3, 3)
+    drivers = [jmap.joints[n][1] for n in JOINT_NAMES]                # the source joint turning each of ours
+    R_src = src.rotations[:, [src.index(d) for d in drivers]]         # (F, 24, 3, 3)
     if reference is not None:                                         # (SourceMotion.index names a missing joint)
-        R_ref = reference.rotations[0, [reference.index(jmap.joints[n][1]) for n in JOINT_NAMES]]
+        R_ref = reference.rotations[0, [reference.index(d) for d in drivers]]
         P_ref = mapped_positions(reference, jmap)[0]
     elif jmap.reference == "rest":
         if src.rest_positions is None:

@@ -189,6 +189,12 @@ def outside_limits_deg(m) -> np.ndarray:
     return np.degrees(angle_between(local, inside))
 
 
+def limbs_from_pelvis(m) -> np.ndarray:
+    """(F, 8, 3) the elbows, wrists, knees and ankles relative to the pelvis."""
+    limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]
+    return m.joints[:, limbs] - m.joints[:, :1]
+
+
 @needs_bandai
 def test_a_clip_that_begins_in_a_guard_keeps_its_elbows_inside_their_limits(template):
     """The punching clip begins in a boxing guard. Retargeted from that first frame, the smallest
@@ -202,9 +208,7 @@ def test_a_clip_that_begins_in_a_guard_keeps_its_elbows_inside_their_limits(temp
     elbows = [JOINT_INDEX["left_elbow"] - 1, JOINT_INDEX["right_elbow"] - 1]
     assert np.median(outside_limits_deg(own)[:, elbows]) > 90
     assert np.percentile(outside_limits_deg(standing), 99) < 5
-    limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]
-    rel = lambda m: m.joints[:, limbs] - m.joints[:, :1]                          # noqa: E731
-    assert np.abs(rel(standing) - rel(own)).max() < 0.03
+    assert np.abs(limbs_from_pelvis(standing) - limbs_from_pelvis(own)).max() < 0.03
 
 
 def test_a_reference_without_the_maps_joints_is_refused(template):
@@ -230,6 +234,4 @@ def test_a_cc_base_clip_that_begins_with_a_bent_arm_keeps_its_joints_inside_thei
     assert np.median(outside_limits_deg(own)[:, elbow]) > 90
     assert np.median(outside_limits_deg(standing)[:, elbow]) < 1
     assert (outside_limits_deg(standing) > 20).mean() < 0.01          # 4.6 % of joint-frames from its own
-    limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]
-    rel = lambda m: m.joints[:, limbs] - m.joints[:, :1]                          # noqa: E731
-    assert np.abs(rel(standing) - rel(own)).max() < 0.03
+    assert np.abs(limbs_from_pelvis(standing) - limbs_from_pelvis(own)).max() < 0.03

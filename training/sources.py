@@ -19,6 +19,7 @@ import csv
 import os
 import re
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -215,12 +216,20 @@ CC_BASE_STANDING = MOCAP / "cmu" / "bvh_cc_base" / "002" / "002_01.bvh"
 BANDAI_STANDING = MOCAP / "bandai_namco" / "data" / "dataset-1_walk_normal_001.bvh"
 
 
+@lru_cache(maxsize=None)
+def standing_frame(path: Path) -> SourceMotion:
+    """The first frame of a standing clip (CC_BASE_STANDING, BANDAI_STANDING), read once for all
+    the clips retargeted from it."""
+    src = read_bvh_motion(path)
+    return replace(src, positions=src.positions[:1], rotations=src.rotations[:1])
+
+
 def retarget_bandai(path: Path, rest: np.ndarray) -> Motion:
     """A Bandai Namco clip on the template, its limbs' twists taken from BANDAI_STANDING's first
     frame where the clip has that skeleton (the same joints and offsets), else from its own first
     frame (core.retarget.retarget's reference)."""
     src = read_bvh_motion(path)
-    standing = read_bvh_motion(BANDAI_STANDING) if BANDAI_STANDING.exists() else None
+    standing = standing_frame(BANDAI_STANDING) if BANDAI_STANDING.exists() else None
     same = standing is not None and standing.names == src.names and \
         np.allclose(standing.rest_positions, src.rest_positions, atol=1e-4)
     return retarget(src, BANDAI_NAMCO, rest, reference=standing if same else None)
@@ -239,7 +248,7 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
     elif clip.kind == "bvh_cc_base":
         # The reference is CC_BASE_STANDING's first frame. Frame 0 is a prepended T-pose in some
         # files (12 of the 41), not in others: dropped either way.
-        m = retarget(read_bvh_motion(clip.path), CC_BASE, rest, reference=read_bvh_motion(CC_BASE_STANDING))
+        m = retarget(read_bvh_motion(clip.path), CC_BASE, rest, reference=standing_frame(CC_BASE_STANDING))
         m = m.slice(1, len(m))
     elif clip.kind == "bvh_daz":
         src, jmap = read_daz_bvh(clip.path)
