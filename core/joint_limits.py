@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .skeleton import JOINT_NAMES
+from .rotations import angle_between, euler_to_matrix_per_joint, matrix_to_euler_per_joint
+from .skeleton import EULER_ORDER, JOINT_NAMES
 
 # joint: ((x_min, x_max), (y_min, y_max), (z_min, z_max)) for the left side / midline
 _LEFT_AND_MIDLINE = {
@@ -64,3 +65,13 @@ def clip_to_limits(angles: np.ndarray, limits: np.ndarray = LIMITS_RAD) -> np.nd
     """(..., 23, 3) angles clipped into [min, max] (a hair inside, for strict bounds)."""
     eps = 1e-6
     return np.clip(angles, limits[..., 0] + eps, limits[..., 1] - eps)
+
+
+def outside_limits_deg(local_rots: np.ndarray) -> np.ndarray:
+    """(F, 24, 3, 3) local rotations -> (F, 23) degrees from each joint's rotation to the nearest
+    one inside the limits (its Euler angles clipped), joints 1..23; 0 inside. How far a motion's
+    truth lies outside what the refiner may reach (a twisted retarget reads 100 degrees and more)."""
+    local = local_rots[:, 1:]
+    order = EULER_ORDER[1:]
+    inside = euler_to_matrix_per_joint(clip_to_limits(matrix_to_euler_per_joint(local, order)), order)
+    return np.degrees(angle_between(local, inside))

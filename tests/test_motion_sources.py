@@ -7,6 +7,7 @@ import pytest
 from test_retarget import DATA, proportion_scaled
 
 from core.errors import InputError
+from core.joint_limits import outside_limits_deg
 from core.motion_io import bvh
 from core.retarget import DAZ, retarget
 from core.skeleton import JOINT_INDEX, PARENTS, bone_lengths
@@ -178,17 +179,6 @@ needs_bandai = pytest.mark.skipif(not sources.BANDAI_STANDING.is_file(), reason=
 needs_cc_base = pytest.mark.skipif(not sources.CC_BASE_STANDING.is_file(), reason="no ../shared/mocap/cmu/bvh_cc_base")
 
 
-def outside_limits_deg(m) -> np.ndarray:
-    """(F, 23) degrees from each joint's local rotation to the nearest inside core.joint_limits."""
-    from core.joint_limits import clip_to_limits
-    from core.rotations import angle_between, euler_to_matrix_per_joint, matrix_to_euler_per_joint
-    from core.skeleton import EULER_ORDER
-    local = m.local_rots[:, 1:]
-    inside = euler_to_matrix_per_joint(clip_to_limits(matrix_to_euler_per_joint(local, EULER_ORDER[1:])),
-                                       EULER_ORDER[1:])
-    return np.degrees(angle_between(local, inside))
-
-
 def limbs_from_pelvis(m) -> np.ndarray:
     """(F, 8, 3) the elbows, wrists, knees and ankles relative to the pelvis."""
     limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]
@@ -206,8 +196,8 @@ def test_a_clip_that_begins_in_a_guard_keeps_its_elbows_inside_their_limits(temp
     own = retarget(bvh.read_bvh_motion(path), BANDAI_NAMCO, template.rest_joints)
     standing = sources.retarget_bandai(path, template.rest_joints)
     elbows = [JOINT_INDEX["left_elbow"] - 1, JOINT_INDEX["right_elbow"] - 1]
-    assert np.median(outside_limits_deg(own)[:, elbows]) > 90
-    assert np.percentile(outside_limits_deg(standing), 99) < 5
+    assert np.median(outside_limits_deg(own.local_rots)[:, elbows]) > 90
+    assert np.percentile(outside_limits_deg(standing.local_rots), 99) < 5
     assert np.abs(limbs_from_pelvis(standing) - limbs_from_pelvis(own)).max() < 0.03
 
 
@@ -231,7 +221,7 @@ def test_a_cc_base_clip_that_begins_with_a_bent_arm_keeps_its_joints_inside_thei
     standing = sources.load_clip(clip, use_cache=False)
     plausible(standing, template)
     elbow = JOINT_INDEX["left_elbow"] - 1
-    assert np.median(outside_limits_deg(own)[:, elbow]) > 90
-    assert np.median(outside_limits_deg(standing)[:, elbow]) < 1
-    assert (outside_limits_deg(standing) > 20).mean() < 0.01          # 4.6 % of joint-frames from its own
+    assert np.median(outside_limits_deg(own.local_rots)[:, elbow]) > 90
+    assert np.median(outside_limits_deg(standing.local_rots)[:, elbow]) < 1
+    assert (outside_limits_deg(standing.local_rots) > 20).mean() < 0.01          # 4.6 % of joint-frames from its own
     assert np.abs(limbs_from_pelvis(standing) - limbs_from_pelvis(own)).max() < 0.03

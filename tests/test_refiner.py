@@ -133,6 +133,22 @@ def test_limits_table_is_complete_and_mirrored():
         assert np.all(np.abs(lim[k, middle]) <= 85.0), (k, order)
 
 
+def test_outside_limits_measures_the_angle_past_the_nearest_limit():
+    """The rest pose lies inside; a left elbow turned 25 degrees about Y, 20 past its +5 limit,
+    reads 20 degrees there and 0 elsewhere; the same turn the other way, inside, reads 0."""
+    from core.joint_limits import outside_limits_deg
+    from core.rotations import axis_rotation
+    local = np.tile(np.eye(3), (3, 24, 1, 1))
+    elbow = JOINT_INDEX["left_elbow"]
+    local[1, elbow] = axis_rotation(1, np.radians(25.0))
+    local[2, elbow] = axis_rotation(1, np.radians(-25.0))
+    out = outside_limits_deg(local)
+    assert out.shape == (3, 23)
+    np.testing.assert_allclose(out[1, elbow - 1], 20.0, atol=1e-3)
+    np.testing.assert_allclose(np.delete(out, elbow - 1, axis=1), 0.0, atol=1e-3)
+    np.testing.assert_allclose(out[[0, 2]], 0.0, atol=1e-3)
+
+
 def test_pose_matches_generic_kinematics_and_its_jacobians_match_finite_differences(template):
     """A batch of three different poses: each frame's kinematics and Jacobians are its own."""
     from core.refiner import NP, Pose
