@@ -179,6 +179,20 @@ needs_bandai = pytest.mark.skipif(not sources.BANDAI_STANDING.is_file(), reason=
 needs_cc_base = pytest.mark.skipif(not sources.CC_BASE_STANDING.is_file(), reason="no ../shared/mocap/cmu/bvh_cc_base")
 
 
+@needs_cc_base
+def test_the_data_card_reports_the_share_of_joint_frames_outside_the_limits():
+    """001_01 (its first 150 frames) retargeted from the standing reference: its left elbow, which
+    its own first frame twisted on every frame, is inside; the card gives the row's share."""
+    cc = sources.Clip("001_01", "cmu", "bvh_cc_base", DATA / "001_01_first150.bvh", 60.0, "walk")
+    share = sources.outside_limits_share([cc], use_cache=False)
+    m = sources.load_clip(cc, use_cache=False)
+    expected = 100.0 * (outside_limits_deg(m.local_rots) > sources.OUTSIDE_DEG).mean()
+    assert share == {("cmu", "bvh_cc_base", "train"): pytest.approx(expected)} and expected < 1.0
+    text = sources.data_card([cc], outside=share)
+    assert "outside the joint limits (%) |" in text and "--limits" in text
+    assert f"| cmu | bvh_cc_base | train | 1 | 0.0 | 0.0 | 0 | {expected:.2f} |" in text
+
+
 def limbs_from_pelvis(m) -> np.ndarray:
     """(F, 8, 3) the elbows, wrists, knees and ankles relative to the pelvis."""
     limbs = [JOINT_INDEX[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "wrist", "knee", "ankle")]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.metrics import summary
+from core.metrics import summary, torso_lean_mm
 from core.network import HybridCapNetwork
 
 from .data import view_arrays
@@ -28,6 +28,7 @@ def evaluate_weights(weights, data_dir, max_sequences: int = 0, fps: float = 60.
         out, _ = net.run(a["x"], a["rest"])
         rows.append(summary(out.fk_joints, a["joints"], fps) | {
             "tracker_mpjpe_mm": summary(out.tracked_joints, a["joints"], fps)["mpjpe_mm"],
+            "lean_mm": torso_lean_mm(out.fk_joints, a["joints"]),     # + away from the camera
             "root_err_mm": float(np.linalg.norm(out.root - a["root"], axis=-1).mean() * 1000)})
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]} | {"sequences": len(rows)}
 

@@ -11,6 +11,7 @@ trial number) is listed once: where two conversions hold it, the one listed firs
 in CMU_KINDS is kept (duplicate_trials() says which were left out).
 
     python -m training.sources --card docs/data_card.md    # write the data card
+    python -m training.sources --card docs/data_card.md --limits   # with each row's share outside the joint limits
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from core.atomic import atomic_write_text
+from core.joint_limits import outside_limits_deg
 from core.motion import Motion, load_motion
 from core.motion_io.asf_amc import read_asf_amc
 from core.motion_io.bvh import read_bvh_motion
@@ -282,7 +284,25 @@ KIND_NOTES = {
 }
 
 
-def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = ()) -> str:
+OUTSIDE_DEG = 20.0    # a joint this far outside core.joint_limits is a retarget fault, not a dancer
+
+
+def outside_limits_share(clips: list[Clip], use_cache: bool = True) -> dict[tuple[str, str, str], float]:
+    """Per (source, format, split): the % of joint-frames of the retargeted clips more than
+    OUTSIDE_DEG outside core.joint_limits (a limb twisted by the retarget's reference reads here;
+    load_clip's cache, so the first run retargets every clip)."""
+    counts: dict[tuple[str, str, str], list[int]] = {}
+    for c in clips:
+        far = outside_limits_deg(load_clip(c, use_cache).local_rots) > OUTSIDE_DEG
+        n = counts.setdefault((c.source, c.kind, c.split), [0, 0])
+        n[0] += int(far.sum())
+        n[1] += far.size
+    return {key: 100.0 * bad / total for key, (bad, total) in counts.items()}
+
+
+def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = (),
+              outside: dict[tuple[str, str, str], float] | None = None) -> str:
+    """outside: outside_limits_share's figures, a column when given."""
     rows = {}
     for c in clips:
         key = (c.source, c.kind, c.split)
@@ -291,11 +311,19 @@ def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = ()) -> st
         rows[key] = (n + 1, minutes + seconds / 60.0, long + (seconds >= WINDOW_S) * seconds / 60.0, dance + c.is_dance)
     out = ["# Data card", "",
            "Motion capture behind HybridCap's synthetic training and evaluation data",
-           "(written by `python -m training.sources --card docs/data_card.md`).", "",
-           f"| source | format | split | clips | minutes | in clips of {WINDOW_S:.0f} s or more | dance clips |",
-           "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
-    for (source, kind, split), (n, minutes, long, dance) in sorted(rows.items()):
-        out.append(f"| {source} | {kind} | {split} | {n} | {minutes:.1f} | {long:.1f} | {dance} |")
+           f"(written by `python -m training.sources --card docs/data_card.md{' --limits' if outside else ''}`).", "",
+           f"| source | format | split | clips | minutes | in clips of {WINDOW_S:.0f} s or more | dance clips |"
+           + (f" joint-frames over {OUTSIDE_DEG:.0f} degrees outside the joint limits (%) |" if outside else ""),
+           "| --- | --- | --- | ---: | ---: | ---: | ---: |" + (" ---: |" if outside else "")]
+    for key, (n, minutes, long, dance) in sorted(rows.items()):
+        source, kind, split = key
+        out.append(f"| {source} | {kind} | {split} | {n} | {minutes:.1f} | {long:.1f} | {dance} |"
+                   + (f" {outside[key]:.2f} |" if outside else ""))
+    if outside:
+        out += ["", (f"The last column: the share of each row's joint-frames, retargeted, more than {OUTSIDE_DEG:.0f} "
+                     "degrees from the nearest rotation inside core.joint_limits (core.joint_limits.outside_limits_deg). "
+                     "A retarget whose reference frame twists a limb reads here: the CC_Base clips read 11.7 % "
+                     "(a mean over clips) when each was retargeted from its own first frame, before 2026-12-22.")]
     out += ["", (f"`python -m training.generate` cuts windows of `seq_len` frames (by default 360, {WINDOW_S:.0f} s; "
                  "`training/configs/wide_motion.json`: 120): a clip shorter than one window (after the time "
                  "scaling) gives none.")]
@@ -343,10 +371,12 @@ def _kept_sections(card: Path) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="catalogue of motion sources")
     ap.add_argument("--card", type=Path, help="write the data card here (sections other tools wrote are kept)")
+    ap.add_argument("--limits", action="store_true",
+                    help="add each row's share of joint-frames outside core.joint_limits (retargets every clip once)")
     args = ap.parse_args(argv)
     all_clips = _all_clips()
     clips, duplicates = _dedup(all_clips)
-    text = data_card(clips, duplicates)
+    text = data_card(clips, duplicates, outside_limits_share(clips) if args.limits else None)
     if args.card:
         kept = _kept_sections(args.card)
         text = text + ("\n" + kept if kept else "")
