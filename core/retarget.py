@@ -22,7 +22,7 @@ from .kinematics import global_to_local
 from .motion import Motion
 from .motion_io.source import SourceMotion
 from .rotations import nearest_rotation, rotation_between_vectors
-from .skeleton import JOINT_NAMES, PARENTS, children
+from .skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS, children
 
 TARGET_FPS = 60.0
 
@@ -175,6 +175,21 @@ def mapped_positions(src: SourceMotion, jmap: JointMap, rest: bool = False) -> n
         parts = ((spec, 1.0),) if isinstance(spec, str) else spec
         out.append(sum(w * pos[..., src.index(n), :] for n, w in parts))
     return np.stack(out, axis=-2)
+
+
+def torso_pitch_deg(joints: np.ndarray) -> np.ndarray:
+    """(..., 24, 3) joints in the template's layout, Y up (a retargeted Motion's, or a source's
+    mapped_positions) -> (...,) degrees the pelvis-to-head line leans from vertical towards the
+    front (+) or the back (-), the front being across the hips' line. The bones' directions are
+    matched segment by segment, so where a source divides its spine differently from the template
+    the whole torso's lean can change: compare a retarget's with its source's."""
+    pelvis, head = joints[..., JOINT_INDEX["pelvis"], :], joints[..., JOINT_INDEX["head"], :]
+    across = joints[..., JOINT_INDEX["left_hip"], :] - joints[..., JOINT_INDEX["right_hip"], :]
+    front = np.cross(across, [0.0, 1.0, 0.0])
+    front[..., 1] = 0.0
+    front /= np.linalg.norm(front, axis=-1, keepdims=True)
+    torso = head - pelvis
+    return np.degrees(np.arctan2(np.sum(torso * front, axis=-1), torso[..., 1]))
 
 
 def _subtree_size(j: int) -> int:

@@ -173,25 +173,48 @@ def test_data_card_keeps_the_sections_other_tools_wrote(tmp_path):
     assert sources.clip_seconds(daz) == pytest.approx(150 / 120.0)
 
 
-# ---- the standing reference frames (CC_Base; Bandai Namco, evaluation only) ----
+# ---- the retarget's checks (the data card), from the sources' standing frames ----
 
 needs_bandai = pytest.mark.skipif(not sources.BANDAI_STANDING.is_file(), reason="no ../shared/mocap/bandai_namco")
 needs_cc_base = pytest.mark.skipif(not sources.CC_BASE_STANDING.is_file(), reason="no ../shared/mocap/cmu/bvh_cc_base")
 
 
 @needs_cc_base
-def test_the_data_card_reports_the_share_of_joint_frames_outside_the_limits():
+def test_the_data_card_reports_the_retargets_checks():
     """001_01 (its first 150 frames) retargeted from the standing reference: its left elbow, which
-    its own first frame twisted on every frame, is inside; the card gives the row's share."""
+    its own first frame twisted on every frame, is inside; the card gives the row's share and the
+    torso's lean against the source's (CC_Base's spine divides like the template's: about 1 degree)."""
+    from core.retarget import CC_BASE, mapped_positions, torso_pitch_deg
     cc = sources.Clip("001_01", "cmu", "bvh_cc_base", DATA / "001_01_first150.bvh", 60.0, "walk")
-    share = sources.outside_limits_share([cc], use_cache=False)
+    checks = sources.retarget_checks([cc], use_cache=False)
     m = sources.load_clip(cc, use_cache=False)
-    expected = 100.0 * (outside_limits_deg(m.local_rots) > sources.OUTSIDE_DEG).mean()
-    assert share == {("cmu", "bvh_cc_base", "train"): pytest.approx(expected)} and expected < 1.0
-    text = sources.data_card([cc], outside=share)
-    assert "outside the joint limits (%) |" in text and "--limits" in text
-    assert f"| cmu | bvh_cc_base | train | 1 | 0.0 | 0.0 | 0 | {expected:.2f} |" in text
+    share = 100.0 * (outside_limits_deg(m.local_rots) > sources.OUTSIDE_DEG).mean()
+    source = bvh.read_bvh_motion(cc.path)
+    change = torso_pitch_deg(m.joints).mean() - torso_pitch_deg(mapped_positions(source, CC_BASE)[1:]).mean()
+    check = checks[("cmu", "bvh_cc_base", "train")]
+    assert check.outside_pct == pytest.approx(share) and share < 1.0
+    assert check.torso_change_deg == pytest.approx(change) and abs(change) < 3.0
+    text = sources.data_card([cc], checks=checks)
+    assert "outside the joint limits (%) | torso lean, retargeted minus source" in text and "--checks" in text
+    assert f"| cmu | bvh_cc_base | train | 1 | 0.0 | 0.0 | 0 | {share:.2f} | {change:+.1f} |" in text
 
+
+def test_torso_pitch_reads_the_lean_of_the_pelvis_to_head_line(template):
+    """The template's rest pose turned 10 degrees forward about its hips' axis, and then facing
+    the other way: +10 more than its own either way; a lean to the side does not read."""
+    from core.retarget import torso_pitch_deg
+    from core.rotations import axis_rotation
+    rest = template.rest_joints - template.rest_joints[0]
+    own = float(torso_pitch_deg(rest))
+    assert abs(own) < 3.0
+    forward = rest @ axis_rotation(0, np.radians(10.0)).T                 # +X is the left: Z (front) goes down
+    turned = forward @ axis_rotation(1, np.pi).T
+    side = rest @ axis_rotation(2, np.radians(10.0)).T
+    np.testing.assert_allclose(torso_pitch_deg(np.stack([forward, turned])), own + 10.0, atol=0.2)
+    assert abs(torso_pitch_deg(side) - own) < 0.3
+
+
+# ---- the standing reference frames (CC_Base; Bandai Namco, evaluation only) ----
 
 def limbs_from_pelvis(m) -> np.ndarray:
     """(F, 8, 3) the elbows, wrists, knees and ankles relative to the pelvis."""

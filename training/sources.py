@@ -11,7 +11,7 @@ trial number) is listed once: where two conversions hold it, the one listed firs
 in CMU_KINDS is kept (duplicate_trials() says which were left out).
 
     python -m training.sources --card docs/data_card.md    # write the data card
-    python -m training.sources --card docs/data_card.md --limits   # with each row's share outside the joint limits
+    python -m training.sources --card docs/data_card.md --checks   # with the retarget's checks per row
 """
 from __future__ import annotations
 
@@ -31,7 +31,8 @@ from core.motion import Motion, load_motion
 from core.motion_io.asf_amc import read_asf_amc
 from core.motion_io.bvh import read_bvh_motion
 from core.motion_io.source import SourceMotion
-from core.retarget import BANDAI_NAMCO, CC_BASE, CMU_ASF, CMU_ASF_BVH, DAZ, KEIJIRO_NEO, retarget
+from core.retarget import (BANDAI_NAMCO, CC_BASE, CMU_ASF, CMU_ASF_BVH, DAZ, KEIJIRO_NEO, mapped_positions, retarget,
+                           torso_pitch_deg)
 from core.template import load_template
 
 REPO = Path(__file__).resolve().parents[1]
@@ -226,15 +227,51 @@ def standing_frame(path: Path) -> SourceMotion:
     return replace(src, positions=src.positions[:1], rotations=src.rotations[:1])
 
 
-def retarget_bandai(path: Path, rest: np.ndarray) -> Motion:
-    """A Bandai Namco clip on the template, its limbs' twists taken from BANDAI_STANDING's first
-    frame where the clip has that skeleton (the same joints and offsets), else from its own first
-    frame (core.retarget.retarget's reference)."""
-    src = read_bvh_motion(path)
+def bandai_reference(src: SourceMotion) -> SourceMotion | None:
+    """BANDAI_STANDING's first frame where the clip has that skeleton (the same joints and offsets),
+    else None: the clip's own first frame (core.retarget.retarget's reference)."""
     standing = standing_frame(BANDAI_STANDING) if BANDAI_STANDING.exists() else None
     same = standing is not None and standing.names == src.names and \
         np.allclose(standing.rest_positions, src.rest_positions, atol=1e-4)
-    return retarget(src, BANDAI_NAMCO, rest, reference=standing if same else None)
+    return standing if same else None
+
+
+def retarget_bandai(path: Path, rest: np.ndarray) -> Motion:
+    """A Bandai Namco clip on the template, its limbs' twists from bandai_reference."""
+    src = read_bvh_motion(path)
+    return retarget(src, BANDAI_NAMCO, rest, reference=bandai_reference(src))
+
+
+@dataclass(frozen=True)
+class SourceClip:
+    """What load_clip retargets: the source as read, its joint map, the standing reference (None:
+    the map's own) and the frames dropped from the front after the retarget."""
+    motion: SourceMotion
+    joint_map: object
+    reference: SourceMotion | None = None
+    drop: int = 0
+
+
+def read_source(clip: Clip) -> SourceClip:
+    if clip.kind == "asf_amc":
+        return SourceClip(read_asf_amc(clip.asf, clip.path, clip.fps), CMU_ASF)
+    if clip.kind == "bvh_cc_base":
+        # The reference is CC_BASE_STANDING's first frame. Frame 0 is a prepended T-pose in some
+        # files (12 of the 41), not in others: dropped either way.
+        return SourceClip(read_bvh_motion(clip.path), CC_BASE, standing_frame(CC_BASE_STANDING), drop=1)
+    if clip.kind == "bvh_daz":
+        return SourceClip(*read_daz_bvh(clip.path))
+    if clip.kind == "fbx_keijiro":
+        # Blender's FBX importer, in a child process.
+        from .fbx_motion import read_fbx_motion
+        return SourceClip(read_fbx_motion(clip.path, clip.path.with_name("Base.fbx")), KEIJIRO_NEO)
+    src = read_bvh_motion(clip.path)
+    return SourceClip(src, BANDAI_NAMCO, bandai_reference(src))
+
+
+def retarget_source(source: SourceClip, rest: np.ndarray) -> Motion:
+    m = retarget(source.motion, source.joint_map, rest, reference=source.reference)
+    return m.slice(source.drop, len(m)) if source.drop else m
 
 
 def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
@@ -244,23 +281,7 @@ def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
     cache = CACHE / f"{clip.source}_{clip.name}{'_standing' if standing else ''}.npz"
     if use_cache and cache.exists():
         return load_motion(cache)
-    rest = load_template().rest_joints
-    if clip.kind == "asf_amc":
-        m = retarget(read_asf_amc(clip.asf, clip.path, clip.fps), CMU_ASF, rest)
-    elif clip.kind == "bvh_cc_base":
-        # The reference is CC_BASE_STANDING's first frame. Frame 0 is a prepended T-pose in some
-        # files (12 of the 41), not in others: dropped either way.
-        m = retarget(read_bvh_motion(clip.path), CC_BASE, rest, reference=standing_frame(CC_BASE_STANDING))
-        m = m.slice(1, len(m))
-    elif clip.kind == "bvh_daz":
-        src, jmap = read_daz_bvh(clip.path)
-        m = retarget(src, jmap, rest)
-    elif clip.kind == "fbx_keijiro":
-        # Blender's FBX importer, in a child process.
-        from .fbx_motion import read_fbx_motion
-        m = retarget(read_fbx_motion(clip.path, clip.path.with_name("Base.fbx")), KEIJIRO_NEO, rest)
-    else:
-        m = retarget_bandai(clip.path, rest)
+    m = retarget_source(read_source(clip), load_template().rest_joints)
     # Put the floor at y = 0: the lowest foot point over the clip.
     feet = m.joints[:, [10, 11, 7, 8], 1]
     m.trans[:, 1] -= feet.min() - 0.05
@@ -287,22 +308,36 @@ KIND_NOTES = {
 OUTSIDE_DEG = 20.0    # a joint this far outside core.joint_limits is a retarget fault, not a dancer
 
 
-def outside_limits_share(clips: list[Clip], use_cache: bool = True) -> dict[tuple[str, str, str], float]:
-    """Per (source, format, split): the % of joint-frames of the retargeted clips more than
-    OUTSIDE_DEG outside core.joint_limits (a limb twisted by the retarget's reference reads here;
-    load_clip's cache, so the first run retargets every clip)."""
-    counts: dict[tuple[str, str, str], list[int]] = {}
+@dataclass(frozen=True)
+class RetargetCheck:
+    """How far one row's retargets are from what a performer does (training.sources --checks)."""
+    outside_pct: float        # % of joint-frames more than OUTSIDE_DEG outside core.joint_limits
+    torso_change_deg: float   # the torso's lean (core.retarget.torso_pitch_deg) retargeted minus the source's, mean over clips
+
+
+def retarget_checks(clips: list[Clip], use_cache: bool = True) -> dict[tuple[str, str, str], RetargetCheck]:
+    """Per (source, format, split). A limb twisted by the retarget's reference reads in
+    outside_pct; a torso the retarget leans (the template's spine segments divide the source's
+    bend differently) in torso_change_deg. Reads every source again (and load_clip's cache)."""
+    sums: dict[tuple[str, str, str], list[float]] = {}
     for c in clips:
-        far = outside_limits_deg(load_clip(c, use_cache).local_rots) > OUTSIDE_DEG
-        n = counts.setdefault((c.source, c.kind, c.split), [0, 0])
+        m = load_clip(c, use_cache)
+        far = outside_limits_deg(m.local_rots) > OUTSIDE_DEG
+        source = read_source(c)
+        mapped = mapped_positions(source.motion, source.joint_map)[source.drop:]
+        change = float(torso_pitch_deg(m.joints).mean() - torso_pitch_deg(mapped).mean())
+        n = sums.setdefault((c.source, c.kind, c.split), [0, 0, 0.0, 0])
         n[0] += int(far.sum())
         n[1] += far.size
-    return {key: 100.0 * bad / total for key, (bad, total) in counts.items()}
+        n[2] += change
+        n[3] += 1
+    return {key: RetargetCheck(100.0 * bad / total, change / clips_n)
+            for key, (bad, total, change, clips_n) in sums.items()}
 
 
 def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = (),
-              outside: dict[tuple[str, str, str], float] | None = None) -> str:
-    """outside: outside_limits_share's figures, a column when given."""
+              checks: dict[tuple[str, str, str], RetargetCheck] | None = None) -> str:
+    """checks: retarget_checks' figures, two columns when given."""
     rows = {}
     for c in clips:
         key = (c.source, c.kind, c.split)
@@ -311,19 +346,26 @@ def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = (),
         rows[key] = (n + 1, minutes + seconds / 60.0, long + (seconds >= WINDOW_S) * seconds / 60.0, dance + c.is_dance)
     out = ["# Data card", "",
            "Motion capture behind HybridCap's synthetic training and evaluation data",
-           f"(written by `python -m training.sources --card docs/data_card.md{' --limits' if outside else ''}`).", "",
+           f"(written by `python -m training.sources --card docs/data_card.md{' --checks' if checks else ''}`).", "",
            f"| source | format | split | clips | minutes | in clips of {WINDOW_S:.0f} s or more | dance clips |"
-           + (f" joint-frames over {OUTSIDE_DEG:.0f} degrees outside the joint limits (%) |" if outside else ""),
-           "| --- | --- | --- | ---: | ---: | ---: | ---: |" + (" ---: |" if outside else "")]
+           + (f" joint-frames over {OUTSIDE_DEG:.0f} degrees outside the joint limits (%) | torso lean, retargeted "
+              "minus source (degrees, + forward) |" if checks else ""),
+           "| --- | --- | --- | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if checks else "")]
     for key, (n, minutes, long, dance) in sorted(rows.items()):
         source, kind, split = key
         out.append(f"| {source} | {kind} | {split} | {n} | {minutes:.1f} | {long:.1f} | {dance} |"
-                   + (f" {outside[key]:.2f} |" if outside else ""))
-    if outside:
-        out += ["", (f"The last column: the share of each row's joint-frames, retargeted, more than {OUTSIDE_DEG:.0f} "
-                     "degrees from the nearest rotation inside core.joint_limits (core.joint_limits.outside_limits_deg). "
-                     "A retarget whose reference frame twists a limb reads here: the CC_Base clips read 11.7 % "
-                     "(a mean over clips) when each was retargeted from its own first frame, before 2026-12-22.")]
+                   + (f" {checks[key].outside_pct:.2f} | {checks[key].torso_change_deg:+.1f} |" if checks else ""))
+    if checks:
+        out += ["", (f"The last two columns check the retarget (training.sources.retarget_checks). First, the share of "
+                     f"each row's joint-frames more than {OUTSIDE_DEG:.0f} degrees from the nearest rotation inside "
+                     "core.joint_limits (core.joint_limits.outside_limits_deg): a reference frame that twists a limb "
+                     "reads here (the CC_Base clips read 11.7 %, a mean over clips, when each was retargeted from its "
+                     "own first frame, before 2026-12-22). Then how much the retarget changes the torso's lean "
+                     "(core.retarget.torso_pitch_deg, the pelvis-to-head line against vertical, towards the front), "
+                     "the retargeted clip's mean minus its source's at the same joints (core.retarget.mapped_positions), "
+                     "averaged over the row's clips. Each bone keeps its source's direction, but a source that divides "
+                     "its spine differently from the template changes the whole torso's lean; the training data's "
+                     "torso is then not the performer's.")]
     out += ["", (f"`python -m training.generate` cuts windows of `seq_len` frames (by default 360, {WINDOW_S:.0f} s; "
                  "`training/configs/wide_motion.json`: 120): a clip shorter than one window (after the time "
                  "scaling) gives none.")]
@@ -371,12 +413,13 @@ def _kept_sections(card: Path) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="catalogue of motion sources")
     ap.add_argument("--card", type=Path, help="write the data card here (sections other tools wrote are kept)")
-    ap.add_argument("--limits", action="store_true",
-                    help="add each row's share of joint-frames outside core.joint_limits (retargets every clip once)")
+    ap.add_argument("--checks", action="store_true",
+                    help="add the retarget's checks per row: joint-frames outside core.joint_limits and the torso's "
+                         "lean against the source's (reads every source; retargets every clip not cached)")
     args = ap.parse_args(argv)
     all_clips = _all_clips()
     clips, duplicates = _dedup(all_clips)
-    text = data_card(clips, duplicates, outside_limits_share(clips) if args.limits else None)
+    text = data_card(clips, duplicates, retarget_checks(clips) if args.checks else None)
     if args.card:
         kept = _kept_sections(args.card)
         text = text + ("\n" + kept if kept else "")
