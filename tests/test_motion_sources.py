@@ -186,7 +186,7 @@ def test_the_data_card_reports_the_retargets_checks():
     torso's lean against the source's (CC_Base's spine divides like the template's: about 1 degree)."""
     from core.retarget import CC_BASE, mapped_positions, torso_pitch_deg
     cc = sources.Clip("001_01", "cmu", "bvh_cc_base", DATA / "001_01_first150.bvh", 60.0, "walk")
-    checks = sources.retarget_checks([cc], use_cache=False)
+    checks = sources.retarget_checks([cc])
     m = sources.load_clip(cc, use_cache=False)
     share = 100.0 * (outside_limits_deg(m.local_rots) > sources.OUTSIDE_DEG).mean()
     source = bvh.read_bvh_motion(cc.path)

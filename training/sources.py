@@ -31,8 +31,8 @@ from core.motion import Motion, load_motion
 from core.motion_io.asf_amc import read_asf_amc
 from core.motion_io.bvh import read_bvh_motion
 from core.motion_io.source import SourceMotion
-from core.retarget import (BANDAI_NAMCO, CC_BASE, CMU_ASF, CMU_ASF_BVH, DAZ, KEIJIRO_NEO, mapped_positions, retarget,
-                           torso_pitch_deg)
+from core.retarget import (BANDAI_NAMCO, CC_BASE, CMU_ASF, CMU_ASF_BVH, DAZ, KEIJIRO_NEO, JointMap, mapped_positions,
+                           retarget, torso_pitch_deg)
 from core.template import load_template
 
 REPO = Path(__file__).resolve().parents[1]
@@ -247,7 +247,7 @@ class SourceClip:
     """What load_clip retargets: the source as read, its joint map, the standing reference (None:
     the map's own) and the frames dropped from the front after the retarget."""
     motion: SourceMotion
-    joint_map: object
+    joint_map: JointMap
     reference: SourceMotion | None = None
     drop: int = 0
 
@@ -315,15 +315,17 @@ class RetargetCheck:
     torso_change_deg: float   # the torso's lean (core.retarget.torso_pitch_deg) retargeted minus the source's, mean over clips
 
 
-def retarget_checks(clips: list[Clip], use_cache: bool = True) -> dict[tuple[str, str, str], RetargetCheck]:
+def retarget_checks(clips: list[Clip]) -> dict[tuple[str, str, str], RetargetCheck]:
     """Per (source, format, split). A limb twisted by the retarget's reference reads in
     outside_pct; a torso the retarget leans (the template's spine segments divide the source's
-    bend differently) in torso_change_deg. Reads every source again (and load_clip's cache)."""
+    bend differently) in torso_change_deg. Reads every source once and retargets it (as load_clip
+    does, without its cache or its floor: neither check sees the root's height)."""
+    rest = load_template().rest_joints
     sums: dict[tuple[str, str, str], list[float]] = {}
     for c in clips:
-        m = load_clip(c, use_cache)
-        far = outside_limits_deg(m.local_rots) > OUTSIDE_DEG
         source = read_source(c)
+        m = retarget_source(source, rest)
+        far = outside_limits_deg(m.local_rots) > OUTSIDE_DEG
         mapped = mapped_positions(source.motion, source.joint_map)[source.drop:]
         change = float(torso_pitch_deg(m.joints).mean() - torso_pitch_deg(mapped).mean())
         n = sums.setdefault((c.source, c.kind, c.split), [0, 0, 0.0, 0])
@@ -415,7 +417,7 @@ def main(argv=None) -> int:
     ap.add_argument("--card", type=Path, help="write the data card here (sections other tools wrote are kept)")
     ap.add_argument("--checks", action="store_true",
                     help="add the retarget's checks per row: joint-frames outside core.joint_limits and the torso's "
-                         "lean against the source's (reads every source; retargets every clip not cached)")
+                         "lean against the source's (reads and retargets every source)")
     args = ap.parse_args(argv)
     all_clips = _all_clips()
     clips, duplicates = _dedup(all_clips)
