@@ -9,7 +9,10 @@ rotation A_j that turns the template's rest bone directions onto the source's
     G_j(t) = R_src(t) @ R_src(ref)^T @ A_j,
 
 so every template bone points where the source's does in every frame, while
-bone lengths stay the template's. The root follows the source's pelvis,
+bone lengths stay the template's. Then spine1-spine3 turn together about
+spine1 until the pelvis-to-neck line points as the source's (_match_torso):
+the template divides the spine into other segments than most sources, and
+bone by bone the whole torso leaned 5-8 degrees back (ASF, Daz, FBX). The root follows the source's pelvis,
 scaled by the ratio of leg lengths. Finally the motion is resampled to 60 fps.
 """
 from __future__ import annotations
@@ -18,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import global_to_local
+from .kinematics import forward_kinematics, global_to_local
 from .motion import Motion
 from .motion_io.source import SourceMotion
 from .rotations import nearest_rotation, rotation_between_vectors
@@ -177,6 +180,26 @@ def mapped_positions(src: SourceMotion, jmap: JointMap, rest: bool = False) -> n
     return np.stack(out, axis=-2)
 
 
+SPINE = [JOINT_INDEX[n] for n in ("spine1", "spine2", "spine3")]
+
+
+def _match_torso(G: np.ndarray, P: np.ndarray, rest: np.ndarray, turns: int = 3) -> np.ndarray:
+    """G (F, 24, 3, 3): global rotations whose bones each point as the source's; P (F, 24, 3): the
+    source's positions of our joints. The template divides the spine into segments of other
+    lengths than most sources do, so bone by bone the torso as a whole leaned 5-8 degrees off the
+    source's (ASF, Daz, FBX; torso_pitch_deg): spine1-spine3 turn together about spine1 until
+    the pelvis-to-neck line points as the source's does. The neck, the head and the arms keep
+    their bones' directions (a few turns: the pelvis-to-spine1 segment does not turn)."""
+    neck = JOINT_INDEX["neck"]
+    target = P[:, neck] - P[:, 0]
+    G = G.copy()
+    for _ in range(turns):
+        J = forward_kinematics(global_to_local(G), rest)[1]
+        C = rotation_between_vectors(J[:, neck] - J[:, 0], target)
+        G[:, SPINE] = C[:, None] @ G[:, SPINE]
+    return G
+
+
 def torso_pitch_deg(joints: np.ndarray) -> np.ndarray:
     """(..., 24, 3) joints in the template's layout, Y up (a retargeted Motion's, or a source's
     mapped_positions) -> (...,) degrees the pelvis-to-head line leans from vertical towards the
@@ -247,7 +270,7 @@ def retarget(src: SourceMotion, jmap: JointMap, rest_joints: np.ndarray, fps: fl
             w = length * np.array([[_subtree_size(k)] for k in np.array(kids)[keep]])
             unit_s = source / np.linalg.norm(source, axis=1, keepdims=True)
             A[j] = nearest_rotation((unit_s * w).T @ (target / length))
-    G = R_src @ np.swapaxes(R_ref, -1, -2) @ A                        # (F, 24, 3, 3)
+    G = _match_torso(R_src @ np.swapaxes(R_ref, -1, -2) @ A, P, rest)   # (F, 24, 3, 3)
     local = global_to_local(G)
     scale = _leg_length(rest) / _leg_length(P_ref if reference is None else P[0])   # the performer's legs
     trans = P[:, 0] * scale - rest[0]

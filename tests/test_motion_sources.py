@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_retarget import DATA, proportion_scaled
+from test_retarget import DATA, LOWER, proportion_scaled, torso_matches_source
 
 from core.errors import InputError
 from core.joint_limits import outside_limits_deg
@@ -56,7 +56,8 @@ def test_daz_excerpt_drops_its_tpose_lead_in_and_retargets(template):
     m120 = retarget(src, jmap, template.rest_joints, fps=None)
     J = m120.joints
     err = np.linalg.norm(J - proportion_scaled(src, jmap, J[:, 0], template.rest_joints), axis=-1)
-    assert err.mean() < 0.025, err.mean(0).round(3)                 # as CC_Base's 2 cm (the spine's Kabsch fits)
+    assert err[:, LOWER].mean() < 0.025, err.mean(0).round(3)       # as CC_Base's 2 cm (the spine's Kabsch fits)
+    assert torso_matches_source(m120, src, jmap)
     from core.retarget import mapped_positions
     P = mapped_positions(src, jmap)
     for a, b in (("left_shoulder", "left_elbow"), ("right_knee", "right_ankle"), ("left_hip", "left_knee")):
@@ -113,7 +114,8 @@ def test_fbx_clip_loads_plausibly(template):
         np.testing.assert_allclose(src.positions[:, c] - src.positions[:, p], moved, atol=1e-5)
     m = retarget(src, KEIJIRO_NEO, template.rest_joints, fps=None)
     err = np.linalg.norm(m.joints - proportion_scaled(src, KEIJIRO_NEO, m.joints[:, 0], template.rest_joints), axis=-1)
-    assert err.mean() < 0.05, err.mean(0).round(3)
+    assert err[:, LOWER].mean() < 0.05, err.mean(0).round(3)
+    assert torso_matches_source(m, src, KEIJIRO_NEO)
     clip = next(c for c in sources.catalogue() if c.kind == "fbx_keijiro" and c.name == "85_03")
     plausible(sources.load_clip(clip, use_cache=False), template, upright=False)
 

@@ -10,6 +10,22 @@ from core.skeleton import JOINT_NAMES, PARENTS, bone_lengths
 DATA = Path(__file__).parent / "data" / "mocap"
 
 
+LOWER = [JOINT_NAMES.index(n) for n in ("pelvis", "spine1", "left_hip", "right_hip", "left_knee", "right_knee",
+                                         "left_ankle", "right_ankle", "left_foot", "right_foot")]
+
+
+def torso_matches_source(m, src, jmap, tol_deg=0.1):
+    """The pelvis-to-neck line points as the source's on every frame (core.retarget turns the
+    spine above spine1 so: the template divides the spine differently from the sources)."""
+    neck = JOINT_NAMES.index("neck")
+    a = m.joints[:, neck] - m.joints[:, 0]
+    b = mapped_positions(src, jmap)[:, neck] - mapped_positions(src, jmap)[:, 0]
+    if len(b) != len(a):                                          # the source at another frame rate
+        b = b[np.linspace(0, len(b) - 1, len(a)).round().astype(int)]
+    cos = np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max() < tol_deg
+
+
 def proportion_scaled(src, jmap, root, rest):
     """The source's joints re-chained with the template's bone lengths along the
     source's own bone directions (what a perfect retarget would give)."""
@@ -29,7 +45,8 @@ def test_cmu_cc_base_clip_retargets_within_2cm(template):
     assert m.fps == 60.0 and len(m) == 150
     J = m.joints
     err = np.linalg.norm(J - proportion_scaled(src, CC_BASE, J[:, 0], template.rest_joints), axis=-1)
-    assert err.mean() < 0.02, err.mean(0).round(3)
+    assert err[:, LOWER].mean() < 0.02, err.mean(0).round(3)        # above spine1 the torso is turned
+    assert torso_matches_source(m, src, CC_BASE)
     # Limbs hang off single-child chains: their directions match the source exactly.
     for a, b in (("left_shoulder", "left_elbow"), ("right_knee", "right_ankle")):
         i, k = JOINT_NAMES.index(a), JOINT_NAMES.index(b)
@@ -50,6 +67,7 @@ def test_cmu_asf_amc_clip_retargets(template):
     src60 = asf_amc.SourceMotion(src.names, src.parents, src.positions[::2], src.rotations[::2], 60.0, src.source)
     J = m.joints
     err = np.linalg.norm(J - proportion_scaled(src60, CMU_ASF, J[:, 0], template.rest_joints), axis=-1)
-    assert err.mean() < 0.035, err.mean()
+    assert err[:, LOWER].mean() < 0.035, err.mean(0).round(3)
+    assert torso_matches_source(m, src, CMU_ASF, tol_deg=0.5)       # (60 fps against 120)
     # Height: after scaling by leg length the performer stands about the template's height.
     assert 0.8 < m.meta["scale"] < 1.2

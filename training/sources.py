@@ -276,9 +276,8 @@ def retarget_source(source: SourceClip, rest: np.ndarray) -> Motion:
 
 def load_clip(clip: Clip, use_cache: bool = True) -> Motion:
     """The clip retargeted onto the template at 60 fps (cached)."""
-    # ("_standing": CC_Base and Bandai Namco clips retargeted from a standing reference since 2026-12-22)
-    standing = clip.kind in ("bvh_cc_base", "bvh_bandai")
-    cache = CACHE / f"{clip.source}_{clip.name}{'_standing' if standing else ''}.npz"
+    # ("_torso": the torso's lean matched to the source's, core.retarget, since 2026-12-22)
+    cache = CACHE / f"{clip.source}_{clip.name}_torso.npz"
     if use_cache and cache.exists():
         return load_motion(cache)
     m = retarget_source(read_source(clip), load_template().rest_joints)
