@@ -47,7 +47,9 @@ from .root_track import track_root
 from .skeleton import BONE_CHILD, JOINT_INDEX, JOINT_NAMES
 from .smoothing import smooth_motion
 from .take import TAKE_FILE, Take
-from .take_calibration import calibrate_take, limb_rest_directions, limb_segments, take_keypoints
+from .performer_size import performer_size
+from .take_calibration import (DEFAULT_WINDOW, KEYPOINT_BIAS_PX, calibrate_take, limb_rest_directions,
+                               limb_segments, take_keypoints)
 from .template import load_template
 
 NETWORK_MARKER_SET = "blazepose33"      # the layout of the shipped network (HybridCapNetwork.marker_set)
@@ -211,19 +213,42 @@ def _pad(kp: Keypoints, n: int) -> tuple[Keypoints, int]:
 
 
 def performer_body(take: Take, body=None) -> tuple[object, str]:
-    """The body the capture solves with, and a note saying where its size came from: `body`
-    (a rigged scan) as given; else the template, scaled to take.json's performer.height_m
-    where given. Without either, the template's own height: one camera and four limb IMUs
-    give no reliable metric size (the depth, and with it the root, scales with the body)."""
+    """The body the capture solves with before the take is measured, and a note saying where
+    its size came from: `body` (a rigged scan) as given; else the template, scaled to
+    take.json's performer.height_m where it gives metres. Otherwise the template's own size,
+    with no note: with "estimate" (the default) sized_from_jump scales it next."""
     if body is not None:
         return body, ""
     template = load_template()
-    height = take.performer.get("height_m")
-    if height is None:
-        return template, (f"performer height not given: solved as the template's {template.height:.2f} m "
-                          "(set performer.height_m in take.json; the root's depth scales with it)")
+    height = take.performer.get("height_m", "estimate")
+    if height == "template":
+        return template, (f"performer solved as the template's {template.height:.2f} m (performer.height_m "
+                          "\"template\" in take.json; the root's depth scales with it)")
+    if height == "estimate":
+        return template, ""
     return template.scaled(float(height) / template.height), \
         f"performer height {float(height):.2f} m from take.json (the template scaled x{float(height) / template.height:.3f})"
+
+
+def sized_from_jump(take: Take, kp: Keypoints, calib: Calibration, template) -> tuple[object, str]:
+    """The template scaled to the height core.performer_size measures from the opening jump and
+    the held A-pose, and a note; where it cannot, the template as it is and a note saying why."""
+    window = int(take.calibration.get("window", DEFAULT_WINDOW))
+    apose = calib.apose_frame if calib.apose_frame is not None else take.calibration.get("apose_frame")
+    size = "neither the calibration nor take.json names the A-pose frame"
+    if apose is not None:
+        rec = take.load_imu()
+        sites = template.imu_sites(take.sites)
+        site_to_sensor = resolve_mapping(rec, take.sensor_map, take.sites)
+        streams = [rec.sensor(site_to_sensor[s]) for s in sites.names]
+        hold = np.arange(max(0, int(apose) - window), min(len(kp), int(apose) + window + 1))
+        size = performer_size(kp, take.intrinsics(kp.width, kp.height), streams, sites, rec.up, calib.R_i2c,
+                              calib.offset_s, hold, template, KEYPOINT_BIAS_PX)
+    if isinstance(size, str):
+        return template, (f"performer height not estimated ({size}): solved as the template's "
+                          f"{template.height:.2f} m (set performer.height_m in take.json; the root's depth "
+                          "scales with it)")
+    return template.scaled(size.scale), size.describe(template.height)
 
 
 def network_keypoints(take: Take, kp: Keypoints, marker_set: str, notes: list[str]) -> Keypoints:
@@ -319,6 +344,9 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
         tc = calibrate_take(take, keypoints=calibration_kp, body=template)
         calib = tc.calibration
         notes += tc.notes[1:]
+    if body is None and take.performer.get("height_m", "estimate") == "estimate":
+        template, size_note = sized_from_jump(take, kp, calib, template)
+        notes.append(size_note)
     # after the calibration, which judges its keypoints its own way (core.limb_planes)
     return checked_inputs(inputs_on_frames(take, kp, template, calib, notes))
 

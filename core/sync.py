@@ -40,19 +40,41 @@ class SyncEstimate:
         return float(np.clip(self.correlation, 0, 1) * np.clip(self.margin / 0.2, 0, 1))
 
 
+def torso_centre(kp: Keypoints) -> np.ndarray:
+    """(F, 2) image pixels of the torso's centre (the mean of TORSO's keypoints); NaN on frames
+    where any of them is below MIN_CONFIDENCE."""
+    from .markers import MARKER_SETS
+    names = [k for k, _ in MARKER_SETS[kp.marker_set]]
+    idx = [names.index(n) for n in TORSO[kp.marker_set]]
+    seen = (kp.confidence[:, idx] >= MIN_CONFIDENCE).all(1)
+    return np.where(seen[:, None], kp.pixels[:, idx].mean(1), np.nan)
+
+
 def keypoint_vertical_acceleration(kp: Keypoints) -> np.ndarray:
     """Upward acceleration of the torso centre in body heights per s^2, (F,); NaN where unseen."""
     from .markers import MARKER_SETS
     names = [k for k, _ in MARKER_SETS[kp.marker_set]]
     idx = [names.index(n) for n in TORSO[kp.marker_set]]
-    conf = kp.confidence[:, idx]
-    y = np.where((conf >= MIN_CONFIDENCE).all(1), kp.pixels[:, idx, 1].mean(1), np.nan)
+    y = torso_centre(kp)[:, 1]
     if len(y) < 3 or not np.isfinite(y).any():
         return np.full(len(kp), np.nan)
     size = np.abs(kp.pixels[:, idx[2:], 1].mean(1) - kp.pixels[:, idx[:2], 1].mean(1))   # shoulders to hips
     scale = np.nanmedian(np.where(np.isfinite(y), size, np.nan)) * 3.0                  # ~ body height
     acc = -second_difference(y, kp.fps) / scale             # image y points down
     return np.concatenate([[np.nan], acc, [np.nan]])
+
+
+def opening_burst(video_acc: np.ndarray, fps: float, burst_within_s: float = 3.0) -> int:
+    """The frame at the peak of the first strong burst of the torso's vertical acceleration
+    (keypoint_vertical_acceleration): the calibration routine's jump (or clap). "Strong" is
+    relative to the first `burst_within_s` seconds only: a dance later on can swing far harder
+    than the jump (and keypoint glitches add spikes of their own)."""
+    energy = np.convolve(np.nan_to_num(video_acc) ** 2, np.ones(int(fps // 3) | 1), mode="same")
+    opening = energy[: max(3, int(round(burst_within_s * fps)))]
+    strong = energy > 0.3 * opening.max()
+    first = int(np.argmax(strong))
+    end = first + (int(np.argmin(strong[first:])) if not strong[first:].all() else len(strong) - first)
+    return first + int(np.argmax(energy[first:end]))
 
 
 def imu_vertical_acceleration(streams: list[SensorStream], times: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -105,14 +127,7 @@ def estimate_offset(kp: Keypoints, streams: list[SensorStream], up=(0.0, 0.0, 1.
         raise HybridCapError("too few frames with the torso in view to estimate the IMU offset")
     # Compare around the first strong burst (the jump or clap at the start): elsewhere the
     # limbs' sensors move without the torso (arms rising to the T-pose, dancing) and blur the peak.
-    # "Strong" is relative to the opening seconds only: a dance later on can swing far
-    # harder than the sync jump (and keypoint glitches add spikes of their own).
-    energy = np.convolve(np.nan_to_num(search) ** 2, np.ones(int(kp.fps // 3) | 1), mode="same")
-    opening = energy[: max(3, int(round(burst_within_s * kp.fps)))]
-    strong = energy > 0.3 * opening.max()
-    first = int(np.argmax(strong))
-    end = first + (int(np.argmin(strong[first:])) if not strong[first:].all() else len(strong) - first)
-    centre = first + int(np.argmax(energy[first:end]))
+    centre = opening_burst(search, kp.fps, burst_within_s)
     half = int(round(event_s * kp.fps / 2))
     frames = np.arange(max(0, centre - half), min(len(kp), centre + half + 1))
     video = video[frames]

@@ -24,7 +24,8 @@ elsewhere (read only: the keypoints file and everything else HybridCap writes st
       "calibration": {"apose_frame": 10, "tpose_frame": 70, "yaw_deg": 0, "window": 5,
                       "pitch_deg": 0, "roll_deg": 0},   # camera tilt; absent: estimated from the video
       "camera": {"fx": 900, "fy": 900, "cx": 320, "cy": 240},  # or {"hfov_deg": 60}; default 60 deg
-      "performer": {"height_m": 1.75}           # optional
+      "performer": {"height_m": 1.75}           # optional: or "estimate" (the default: from the
+                                                # opening jump, core.performer_size) or "template"
     }
 """
 from __future__ import annotations

@@ -199,7 +199,9 @@ SCHEMA = Obj({
                    "hfov_deg": Number(1, 179)},
                   together=(("fx", "fy", "cx", "cy"),), example='{"hfov_deg": 60} or {"fx": 900, "fy": 900, '
                                                                  '"cx": 320, "cy": 240}'),
-    "performer": Obj({"height_m": Number(0.5, 2.5)}, example='{"height_m": 1.75}'),
+    "performer": Obj({"height_m": Either((Number(0.5, 2.5), Choice(("estimate", "template"))),
+                                         'a number of metres from 0.5 to 2.5, "estimate" or "template"')},
+                     example='{"height_m": 1.75}'),
     # Shared footage: video, IMU logs and an OpenPose folder may lie outside the take
     # (read only; whatever HybridCap writes still goes inside the take folder).
     "external_inputs": Flag(),

@@ -126,7 +126,8 @@ def test_shared_footage_is_read_but_the_cache_is_written_inside_the_take(take, t
     (lambda d: d["calibration"].update(window=-1), ['"calibration.window" must be a whole number from 0 to 100']),
     (lambda d: d["camera"].pop("cy"), ['"camera.cy" is missing: give fx, fy, cx, cy together']),
     (lambda d: d["sync"].update(offset_s=float("nan")), ['"sync.offset_s" must be a number of seconds', "not nan"]),
-    (lambda d: d.update(performer={"height_m": 17}), ['"performer.height_m" must be a number from 0.5 to 2.5']),
+    (lambda d: d.update(performer={"height_m": 17}),
+     ['"performer.height_m" must be a number of metres from 0.5 to 2.5, "estimate" or "template"']),
     (lambda d: d["imu"].update(sensors={"left_lower_arm": "left_forearm"}), ['"imu.sensors.left_lower_arm" must be one of']),
 ])
 def test_take_json_type_errors_are_one_sentence_before_any_work(take, capsys, monkeypatch, change, needles):

@@ -143,17 +143,21 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
                                atol=1e-9)
 
 
-def test_a_tall_performer_is_placed_at_depth_when_take_json_gives_the_height(tmp_path, template):
-    """A performer 8 % taller than the template: solved as the template, the pelvis lands
-    about 8 % too near; with performer.height_m in take.json, within 2 % of its depth."""
+def test_a_tall_performer_is_placed_at_depth_from_the_jump_or_the_height_take_json_gives(tmp_path, template):
+    """A performer 8 % taller than the template: solved as the template (performer.height_m
+    "template"), the pelvis lands about 8 % too near; sized from the opening jump (the default),
+    or with the height in take.json, within 3 % and 2 % of its depth."""
     from helpers import upright_take
     height = 1.08 * template.height
     bias = {}
-    for given in (None, height):
+    for given in ("template", None, height):
         truth, first = upright_take(tmp_path / str(given), template, scale=1.08, height_m=given)
         result = capture(load_take(tmp_path / str(given)), refine=False)
         depth = result.motion.joints[first:, 0, 2]
         bias[given] = float(np.median(depth / truth[first:, 0, 2] - 1.0))
-        assert any(("performer height" in n) for n in result.notes), result.notes
-    assert bias[None] < -0.05, bias
+        assert any(("performer" in n and "height" in n) for n in result.notes), result.notes
+    assert bias["template"] < -0.05, bias
+    assert abs(bias[None]) < 0.03, bias
     assert abs(bias[height]) < 0.02, bias
+    assert any("estimated from the opening jump" in n for n in capture(load_take(tmp_path / "None"),
+                                                                      refine=False).notes)
