@@ -4,19 +4,18 @@ held A-pose's length at that depth.
 One camera sees a body only up to scale: a person 10 % taller standing 10 % further away
 gives the same picture, so a capture that takes the template's size puts the root that
 much off in depth. The IMUs' accelerations are metric. In the calibration routine's
-opening jump the whole body moves together, so the torso's vertical acceleration in the
-image (Z=1 units per s^2, along the image direction of the calibrated gravity) is the IMUs'
-mean vertical free acceleration divided by the torso's depth: the ratio of the two
-signals' RMS over the jump is that depth in metres. Both are second differences over
-+-1/15 s (core.acceleration: what the IMU terms and our synthetic IMUs use), blurred alike.
+opening jump each sensor's vertical free acceleration, integrated twice, is how far its
+site rose in metres; in the image the site rose by that over its depth (jump_depth).
 
-At that depth the standing performer's shoulders-to-ankles line in the held A-pose frames
-(closest points of the two keypoint rays to the vertical line through the torso) gives
-its length in metres; against the template's markers' (core.markers, the detector marker
-model) it scales the template's height.
+At that depth the standing performer's ankles-to-shoulders line in the held A-pose frames
+(closest points of the keypoint rays to the body's vertical line through the torso) gives
+its length in metres; against the template's markers (core.markers, with the detector
+marker model) it scales the template's height (performer_size).
 
-Measured on the 28 rendered takes (docs/evaluation_grounding.md): depth within 1.5 % (sd),
-height within ... A clap, or no jump in the opening seconds, gives no estimate.
+Measured (README, "The performer's height"): on the 28 renders -4.7 % (sd 1.3), of which
+about -3.5 % is the synthetic IMUs' smoothing of accelerations (training.imu_synth); on
+synthetic takes with exact accelerations -1.4 % (sd 0.9). A clap, or no jump in the
+opening seconds, gives no estimate, and the reason says so.
 """
 from __future__ import annotations
 
