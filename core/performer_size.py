@@ -12,10 +12,9 @@ At that depth the standing performer's ankles-to-shoulders line in the held A-po
 its length in metres; against the template's markers (core.markers, with the detector
 marker model) it scales the template's height (performer_size).
 
-Measured (README, "The performer's height"): on the 28 renders -4.7 % (sd 1.3), of which
-about -3.5 % is the synthetic IMUs' smoothing of accelerations (training.imu_synth); on
-synthetic takes with exact accelerations -1.4 % (sd 0.9). A clap, or no jump in the
-opening seconds, gives no estimate, and the reason says so.
+Measured (README, "The performer's height"): on the 28 renders -2.5 % (sd 1.3); from exact
+(unsmoothed) accelerations about 1-2 % high. A clap, or no jump in the opening seconds,
+gives no estimate, and the reason says so.
 """
 from __future__ import annotations
 
@@ -23,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .acceleration import span_frames
 from .camera import Intrinsics
 from .imu_log import SensorStream
 from .imu_sites import ImuSites
@@ -79,8 +79,14 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     its site's image point (between its limb's two keypoints, where the template puts the
     sensor) rises by that over the depth, along the image direction of up. One least-squares
     fit over the sensors gives the depth. Displacements, not accelerations: the image side is
-    then not differenced at all, and the IMU side does not depend on how the log's
-    accelerations were smoothed."""
+    not differenced (keypoint noise stays small), and the quadratic takes up the IMUs' bias.
+
+    The product reads IMU accelerations as second differences over +-1/15 s of positions
+    (core.acceleration: the refiner's E_acc, the network's training data), and integrated twice
+    such a reading is the position smoothed by a triangle of that half-width; the image's rise
+    is smoothed the same way before the two are compared. An IMU that reports the unsmoothed
+    acceleration of a jump rises about 3.5 % more (on our renders' jumps), so from such a log
+    the height reads that much high."""
     fps = kp.fps
     centre = opening_burst(keypoint_vertical_acceleration(kp), fps)
     half = int(round(JUMP_WINDOW_S * fps))
@@ -92,6 +98,10 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     u = np.asarray(up_camera, dtype=np.float64)
     up = np.asarray(up_inertial, dtype=np.float64)
     columns, metres_of_rows, rows, targets, site_of_row = [], [], [], [], []
+    span = span_frames(fps)
+    triangle = (span - np.abs(np.arange(1 - span, span))) / span ** 2
+    interior = np.zeros(len(t), dtype=bool)
+    interior[span - 1:len(t) - span + 1] = True
     segments = limb_segments(markers, sites)
     for n, (stream, seg) in enumerate(zip(streams, segments)):
         if seg is None:
@@ -107,6 +117,9 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
         gain = float(np.nanmean(np.linalg.norm(along[seen], axis=1)))
         e = np.nanmean(along[seen], axis=0)
         rise_img = (point - point[seen][0]) @ (e / np.linalg.norm(e))   # Z=1 units: gain * metres / depth
+        rise_img = np.interp(t, t[seen], rise_img[seen])
+        rise_img = np.convolve(rise_img, triangle, mode="same")       # as the IMU reading smooths it
+        seen = seen & interior
         rise_imu = _double_integral(stream, t + offset_s, up)
         if rise_imu is None:
             continue

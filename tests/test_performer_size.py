@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from core.acceleration import padded_second_difference, span_frames
 from core.camera import Intrinsics, project
 from core.frames import ZUP_TO_YUP
 from core.imu_log import SensorStream
@@ -15,7 +16,8 @@ R_I2C = FACING @ ZUP_TO_YUP                  # the inertial frame (Z up) into th
 def jumping_take(template, scale, depth=4.0, hop=0.2, fps=30.0, noise_px=0.5, seed=0):
     """A body `scale` times the template's size standing still in its rest pose `depth` m before
     a level camera, hopping `hop` m once in the first two seconds, then standing: projected
-    BlazePose keypoints, and 4 IMUs at 60 Hz with the exact free acceleration of the hop."""
+    BlazePose keypoints, and 4 IMUs at 60 Hz whose free acceleration is the hop's as the product
+    models IMU readings (second differences over +-1/15 s), with noise and a bias."""
     rng = np.random.default_rng(seed)
     body = template.scaled(scale)
 
@@ -33,8 +35,8 @@ def jumping_take(template, scale, depth=4.0, hop=0.2, fps=30.0, noise_px=0.5, se
     px = px + rng.normal(scale=noise_px, size=px.shape)
     kp = Keypoints("blazepose33", px, np.ones(px.shape[:2]), 640, 480, fps, "projected")
     t_imu = np.arange(int(3.0 * 60)) / 60.0
-    h = 1e-4
-    acc_up = (rise(t_imu + h) - 2 * rise(t_imu) + rise(t_imu - h)) / h ** 2     # the true acceleration
+    # read as the product reads IMU accelerations (core.acceleration: +-1/15 s second differences)
+    acc_up = padded_second_difference(rise(t_imu), 60.0, span_frames(60.0))
     sites = template.imu_sites()
     streams = [SensorStream(name, t_imu, np.tile([1.0, 0.0, 0.0, 0.0], (len(t_imu), 1)),
                             np.stack([np.zeros_like(acc_up), np.zeros_like(acc_up), acc_up], 1)
