@@ -365,8 +365,10 @@ def data_card(clips: list[Clip], duplicates: list[tuple[Clip, Clip]] = (),
                      "(core.retarget.torso_pitch_deg, the pelvis-to-head line against vertical, towards the front), "
                      "the retargeted clip's mean minus its source's at the same joints (core.retarget.mapped_positions), "
                      "averaged over the row's clips. Each bone keeps its source's direction, but a source that divides "
-                     "its spine differently from the template changes the whole torso's lean; the training data's "
-                     "torso is then not the performer's.")]
+                     "its spine differently from the template would change the whole torso's lean (bone by bone: ASF "
+                     "-4.8 degrees, Daz -7.0, keijiro -8.4, Bandai Namco -6.9, CC_Base +1.2, before 2026-12-22), so "
+                     "the retarget turns spine1-spine3 together until the pelvis-to-neck line points as the source's "
+                     "(core.retarget._match_torso).")]
     out += ["", (f"`python -m training.generate` cuts windows of `seq_len` frames (by default 360, {WINDOW_S:.0f} s; "
                  "`training/configs/wide_motion.json`: 120): a clip shorter than one window (after the time "
                  "scaling) gives none.")]
