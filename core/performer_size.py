@@ -123,6 +123,7 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
         rise_imu = _double_integral(stream, t + offset_s, up)
         if rise_imu is None:
             continue
+        seen = seen & np.isfinite(rise_imu)
         columns.append(gain * rise_imu[seen])
         metres_of_rows.append(rise_imu[seen])
         rows.append(t[seen] - t.mean())
@@ -162,19 +163,22 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
 
 def _double_integral(stream: SensorStream, times: np.ndarray, up: np.ndarray) -> np.ndarray | None:
     """The sensor's rise along `up` (m) at `times`, from its free acceleration integrated twice
-    from the first of them (start height and speed 0); None where the log does not cover them."""
+    from the first of them the log covers (start height and speed 0); NaN at times it does not
+    cover, None where it covers fewer than half of them."""
     v = stream.valid
     tv = stream.times[v]
-    if len(tv) < 2 or tv[0] > times[0] or tv[-1] < times[-1]:
+    covered = (times >= tv[0]) & (times <= tv[-1]) if len(tv) >= 2 else np.zeros(len(times), bool)
+    if covered.mean() < 0.5:
         return None
-    lo = max(int(np.searchsorted(tv, times[0])) - 1, 0)
-    hi = min(int(np.searchsorted(tv, times[-1])) + 1, len(tv) - 1)
+    inside = times[covered]
+    lo = max(int(np.searchsorted(tv, inside[0])) - 1, 0)
+    hi = min(int(np.searchsorted(tv, inside[-1])) + 1, len(tv) - 1)
     ts = tv[lo:hi + 1]
     acc = stream.acc[v][lo:hi + 1] @ up
     dt = np.diff(ts)
     speed = np.concatenate([[0.0], np.cumsum(0.5 * (acc[1:] + acc[:-1]) * dt)])
     rise = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
-    return np.interp(times, ts, rise)
+    return np.where(covered, np.interp(times, ts, rise), np.nan)
 
 
 def performer_size(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sites: ImuSites,
