@@ -38,6 +38,9 @@ JUMP_WINDOW_S = 1.0           # either side of the burst's peak
 MIN_JUMP_CORRELATION = 0.8    # the image and the IMUs must tell the same rise
 MIN_JUMP_RISE_M = 0.02        # RMS over the window: a clap or a shrug is no jump
 SCALE_RANGE = (0.75, 1.3)     # of the template's height; outside it the estimate is refused
+# The method's own error, relative, beyond the fit's noise: -2.5 % on the 28 renders with MediaPipe,
+# +1.3 % with the same keypoints and exact accelerations (README, "The performer's height").
+SYSTEMATIC_REL = 0.02
 # (shoulders, ankles) per keypoint layout
 SHOULDERS_ANKLES = {"blazepose33": (("left_shoulder", "right_shoulder"), ("left_ankle", "right_ankle")),
                     "body25": (("LShoulder", "RShoulder"), ("LAnkle", "RAnkle")),
@@ -47,7 +50,7 @@ SHOULDERS_ANKLES = {"blazepose33": (("left_shoulder", "right_shoulder"), ("left_
 @dataclass(frozen=True)
 class JumpDepth:
     depth_m: float            # the torso's camera-frame depth during the jump
-    sigma_m: float            # 1-sigma, from the fit's correlation
+    sigma_m: float            # 1-sigma, from the fit's residuals
     correlation: float
     frames: tuple[int, int]   # the window compared [start, end)
 
@@ -55,7 +58,7 @@ class JumpDepth:
 @dataclass(frozen=True)
 class PerformerSize:
     height_m: float
-    sigma_m: float
+    sigma_m: float            # 1-sigma: the fit's, a keypoint bias's and SYSTEMATIC_REL
     scale: float              # of the template's height
     depth: JumpDepth
 
@@ -211,9 +214,10 @@ def performer_size(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream],
     if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
         return (f"the opening jump and the held A-pose give {scale * template.height:.2f} m, outside "
                 f"{SCALE_RANGE[0] * template.height:.2f}-{SCALE_RANGE[1] * template.height:.2f} m: not used")
-    # Relative error: the depth's, and a constant keypoint bias on both ends of the line.
+    # Relative error: the depth fit's, a constant keypoint bias on both ends of the line, the method's.
     pixels = length / depth.depth_m * intr.fy
-    rel = np.hypot(depth.sigma_m / depth.depth_m, np.sqrt(2.0) * keypoint_bias_px / pixels)
+    rel = np.sqrt((depth.sigma_m / depth.depth_m) ** 2 + (np.sqrt(2.0) * keypoint_bias_px / pixels) ** 2
+                  + SYSTEMATIC_REL ** 2)
     height = scale * template.height
     return PerformerSize(height, float(rel * height), float(scale), depth)
 
