@@ -74,11 +74,18 @@ def rotation_errors_deg(pred_local: np.ndarray, gt_local: np.ndarray) -> np.ndar
     return np.degrees(angle_between(pred_local, gt_local))
 
 
-def torso_lean_mm(pred: np.ndarray, gt: np.ndarray) -> float:
+def torso_lean_mm(pred: np.ndarray, gt: np.ndarray, scale_free: bool = False) -> float:
     """The torso's mean signed lean error along the camera axis, mm: the neck relative to the
-    pelvis, (F, 24, 3) camera-frame joints against the truth's (negative: towards the camera)."""
+    pelvis, (F, 24, 3) camera-frame joints against the truth's (negative: towards the camera).
+    scale_free: the captured torso taken at the truth's length, so only its direction counts.
+    Before a pitched camera an upright torso reaches along the camera axis (sin(pitch) of its
+    length), and a performer sized a few per cent large reads as that many per cent of it of
+    "lean" without leaning at all."""
     neck, pelvis = JOINT_INDEX["neck"], JOINT_INDEX["pelvis"]
-    return float(((pred[:, neck] - pred[:, pelvis]) - (gt[:, neck] - gt[:, pelvis]))[:, 2].mean() * 1000)
+    p, q = pred[:, neck] - pred[:, pelvis], gt[:, neck] - gt[:, pelvis]
+    if scale_free:
+        p = p * (np.linalg.norm(q, axis=-1) / np.linalg.norm(p, axis=-1))[:, None]
+    return float((p - q)[:, 2].mean() * 1000)
 
 
 def summary(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:

@@ -125,8 +125,13 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     camera. Measured 2026-12-18 (network alone / refined, mm of lean): pitch 12: +79 / +64
     before the levelled view, -6 / -17 with it, -3.6 / -12.6 with the pelvis-relative E_3D and
     the levelled torso member (-12.7 smoothed); pitch -10: -68 / -75 before, -6 / -13, then
-    -3.3 / -8.1 (the same smoothed). The
-    captured motion is in the camera frame (its pelvis where the truth's is, within 0.2 m)."""
+    -3.3 / -8.1 (the same smoothed). The lean is scale-free (core.metrics.torso_lean_mm): the
+    performer's height is estimated from the jump here (2026-12-22: 1.71 m +- 0.04 for 1.67 at
+    pitch 12, 1.68 at -10), and before a pitched camera a torso 2.9 % large reads
+    2.9 % x sin(12 deg) x its length, -3 mm, of lean without leaning (measured: pitch 12
+    -6.5 / -17.1 raw, -3.4 / -13.5 scale-free; with the true height -3.6 / -14.0; pitch -10
+    -2.5 / -11.2 raw, -3.6 / -12.5 scale-free). The captured motion is in the camera frame (its
+    pelvis where the truth's is, within 0.2 m)."""
     from core.metrics import torso_lean_mm
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template, pitch_deg=pitch_deg)
@@ -135,7 +140,7 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     lean = {}
     for stage, motion in (("network", result.network_motion), ("refined", result.motion)):
         p = motion.joints[first:]
-        lean[stage] = torso_lean_mm(p, q)
+        lean[stage] = torso_lean_mm(p, q, scale_free=True)
         assert np.median(np.linalg.norm(p[:, 0] - q[:, 0], axis=-1)) < 0.2, stage
     assert abs(lean["network"]) < 15.0, lean
     assert abs(lean["refined"]) < 15.0, lean

@@ -110,3 +110,24 @@ def test_the_torso_lean_is_the_neck_s_depth_error_relative_to_the_pelvis():
     leant = truth.copy()
     leant[:, JOINT_INDEX["neck"]] += [0.05, 0.0, -0.03]     # towards the camera; sideways does not count
     assert torso_lean_mm(leant, truth) == pytest.approx(-30.0)
+
+
+def test_a_torso_only_larger_leans_only_when_the_lean_is_not_scale_free():
+    """Before a camera pitched 12 degrees an upright torso 0.5 m long reaches 104 mm along the
+    camera axis; 3 % larger it reads -3.1 mm of lean, scale-free 0; a real tilt stays."""
+    from core.metrics import torso_lean_mm
+    from core.skeleton import JOINT_INDEX
+    pitch = np.radians(12.0)
+    up = np.array([0.0, -np.cos(pitch), -np.sin(pitch)])
+    truth = np.zeros((4, 24, 3))
+    truth[:, :, 2] = 4.0
+    truth[:, JOINT_INDEX["neck"]] += 0.5 * up
+    larger = truth.copy()
+    larger[:, JOINT_INDEX["neck"]] = truth[:, 0] + 1.03 * 0.5 * up
+    assert torso_lean_mm(larger, truth) == pytest.approx(-1000 * 0.03 * 0.5 * np.sin(pitch))
+    assert abs(torso_lean_mm(larger, truth, scale_free=True)) < 1e-9
+    tilted = truth.copy()
+    c, s = np.cos(-0.1), np.sin(-0.1)                       # 5.7 degrees towards the camera
+    tilted[:, JOINT_INDEX["neck"]] = truth[:, 0] + 0.5 * np.array([up[0], c * up[1] + s * up[2], -s * up[1] + c * up[2]])
+    assert torso_lean_mm(tilted, truth, scale_free=True) == pytest.approx(torso_lean_mm(tilted, truth), abs=1e-9)
+    assert torso_lean_mm(tilted, truth, scale_free=True) < -40.0
