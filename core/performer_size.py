@@ -121,7 +121,10 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
         e = np.nanmean(along[seen], axis=0)
         rise_img = (point - point[seen][0]) @ (e / np.linalg.norm(e))   # Z=1 units: gain * metres / depth
         rise_img = np.interp(t, t[seen], rise_img[seen])
-        rise_img = np.convolve(rise_img, triangle, mode="same")       # as the IMU reading smooths it
+        # As the IMU reading smooths it, nearly: at 30 fps the 3-tap triangle is a quarter short
+        # in variance (docs/evaluation_varied.md, fifteenth session: exact, it fits the renders'
+        # modelled readings and over-reads real, unsmoothed ones; kept until a take says which).
+        rise_img = np.convolve(rise_img, triangle, mode="same")
         seen = seen & interior
         rise_imu = _double_integral(stream, t + offset_s, up)
         if rise_imu is None:
