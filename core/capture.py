@@ -212,6 +212,11 @@ def _pad(kp: Keypoints, n: int) -> tuple[Keypoints, int]:
     return Keypoints(kp.marker_set, px, conf, kp.width, kp.height, kp.fps, kp.source), missing
 
 
+def height_setting(take: Take) -> float | str:
+    """take.json's performer.height_m: metres, "template" or "estimate" (the default)."""
+    return take.performer.get("height_m", "estimate")
+
+
 def performer_body(take: Take, body=None) -> tuple[object, str]:
     """The body the capture solves with before the take is measured, and a note saying where
     its size came from: `body` (a rigged scan) as given; else the template, scaled to
@@ -220,7 +225,7 @@ def performer_body(take: Take, body=None) -> tuple[object, str]:
     if body is not None:
         return body, ""
     template = load_template()
-    height = take.performer.get("height_m", "estimate")
+    height = height_setting(take)
     if height == "template":
         return template, (f"performer solved as the template's {template.height:.2f} m (performer.height_m "
                           "\"template\" in take.json; the root's depth scales with it)")
@@ -344,7 +349,7 @@ def load_inputs(take: Take, body=None, progress=None, marker_set: str = NETWORK_
         tc = calibrate_take(take, keypoints=calibration_kp, body=template)
         calib = tc.calibration
         notes += tc.notes[1:]
-    if body is None and take.performer.get("height_m", "estimate") == "estimate":
+    if body is None and height_setting(take) == "estimate":
         template, size_note = sized_from_jump(take, kp, calib, template)
         notes.append(size_note)
     # after the calibration, which judges its keypoints its own way (core.limb_planes)

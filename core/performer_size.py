@@ -203,10 +203,11 @@ def performer_size(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream],
     hold = np.asarray(hold)
     canon = kp.canonical(intr)[hold]
     conf = kp.confidence[hold]
-    ok = (conf[:, sh + an] > 0.5).all(1) & np.isfinite(torso_centre(kp)[hold]).all(1)
+    centre = torso_centre(kp)[hold]
+    ok = (conf[:, sh + an] > 0.5).all(1) & np.isfinite(centre).all(1)
     if ok.sum() < 3:
         return f"the shoulders and ankles are not seen in the held A-pose (frames {hold[0]}-{hold[-1]})"
-    torso = canonicalize(torso_centre(kp)[hold][ok], intr).mean(0)
+    torso = canonicalize(centre[ok], intr).mean(0)
     anchor = depth.depth_m * np.append(torso, 1.0)                # the torso, on the body's vertical line
     lengths = [_along_line(anchor, up_camera, np.append(canon[f, sh].mean(0), 1.0))
                - _along_line(anchor, up_camera, np.append(canon[f, an].mean(0), 1.0)) for f in np.flatnonzero(ok)]

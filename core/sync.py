@@ -40,21 +40,24 @@ class SyncEstimate:
         return float(np.clip(self.correlation, 0, 1) * np.clip(self.margin / 0.2, 0, 1))
 
 
+def _torso_indices(kp: Keypoints) -> list[int]:
+    """The indices of TORSO's keypoints (shoulders, then hips) in the keypoints' layout."""
+    from .markers import MARKER_SETS
+    names = [k for k, _ in MARKER_SETS[kp.marker_set]]
+    return [names.index(n) for n in TORSO[kp.marker_set]]
+
+
 def torso_centre(kp: Keypoints) -> np.ndarray:
     """(F, 2) image pixels of the torso's centre (the mean of TORSO's keypoints); NaN on frames
     where any of them is below MIN_CONFIDENCE."""
-    from .markers import MARKER_SETS
-    names = [k for k, _ in MARKER_SETS[kp.marker_set]]
-    idx = [names.index(n) for n in TORSO[kp.marker_set]]
+    idx = _torso_indices(kp)
     seen = (kp.confidence[:, idx] >= MIN_CONFIDENCE).all(1)
     return np.where(seen[:, None], kp.pixels[:, idx].mean(1), np.nan)
 
 
 def keypoint_vertical_acceleration(kp: Keypoints) -> np.ndarray:
     """Upward acceleration of the torso centre in body heights per s^2, (F,); NaN where unseen."""
-    from .markers import MARKER_SETS
-    names = [k for k, _ in MARKER_SETS[kp.marker_set]]
-    idx = [names.index(n) for n in TORSO[kp.marker_set]]
+    idx = _torso_indices(kp)
     y = torso_centre(kp)[:, 1]
     if len(y) < 3 or not np.isfinite(y).any():
         return np.full(len(kp), np.nan)
