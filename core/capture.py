@@ -248,7 +248,7 @@ def sized_from_jump(take: Take, kp: Keypoints, calib: Calibration, template) -> 
         streams = [rec.sensor(site_to_sensor[s]) for s in sites.names]
         hold = np.arange(max(0, int(apose) - window), min(len(kp), int(apose) + window + 1))
         size = performer_size(kp, take.intrinsics(kp.width, kp.height), streams, sites, rec.up, calib.R_i2c,
-                              calib.offset_s, hold, template, KEYPOINT_BIAS_PX)
+                              calib.offset_s, hold, template, KEYPOINT_BIAS_PX, take.imu_acceleration)
     if isinstance(size, str):
         return template, (f"performer height not estimated ({size}): solved as the template's "
                           f"{template.height:.2f} m (set performer.height_m in take.json; the root's depth "

@@ -12,9 +12,9 @@ At that depth the standing performer's ankles-to-shoulders line in the held A-po
 its length in metres; against the template's markers (core.markers, with the detector
 marker model) it scales the template's height (performer_size).
 
-Measured (README, "The performer's height"): on the 28 renders -2.5 % (sd 1.3); from exact
-(unsmoothed) accelerations about 1-2 % high. A clap, or no jump in the opening seconds,
-gives no estimate, and the reason says so.
+Measured (README, "The performer's height"): on the 28 renders and the demo take -0.9 % (sd
+1.3); from their true motion read as a sensor's readings -1.4 % (sd 1.1). A clap, or no jump
+in the opening seconds, gives no estimate, and the reason says so.
 """
 from __future__ import annotations
 
@@ -38,8 +38,8 @@ JUMP_WINDOW_S = 1.0           # either side of the burst's peak
 MIN_JUMP_CORRELATION = 0.8    # the image and the IMUs must tell the same rise
 MIN_JUMP_RISE_M = 0.02        # RMS over the window: a clap or a shrug is no jump
 SCALE_RANGE = (0.75, 1.3)     # of the template's height; outside it the estimate is refused
-# The method's own error, relative, beyond the fit's noise: -2.5 % on the 28 renders with MediaPipe,
-# +1.3 % with the same keypoints and exact accelerations (README, "The performer's height").
+# The method's own error, relative, beyond the fit's noise: on the renders with MediaPipe -0.9 %
+# (sd 1.3, worst -4.4), -1.4 % from their true motion (README, "The performer's height").
 SYSTEMATIC_REL = 0.02
 # (shoulders, ankles) per keypoint layout
 SHOULDERS_ANKLES = {"blazepose33": (("left_shoulder", "right_shoulder"), ("left_ankle", "right_ankle")),
@@ -71,8 +71,8 @@ class PerformerSize:
 
 
 def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sites: ImuSites, markers,
-               rest_joints: np.ndarray, up_inertial: np.ndarray, up_camera: np.ndarray, offset_s: float
-               ) -> JumpDepth | str:
+               rest_joints: np.ndarray, up_inertial: np.ndarray, up_camera: np.ndarray, offset_s: float,
+               acceleration: str = "measured") -> JumpDepth | str:
     """The body's depth in metres from the opening jump, or a sentence saying why there is none.
     streams: one per site of `sites`; up_inertial: the log's up axis; up_camera: the same
     direction in the camera frame (R_I2C up).
@@ -84,12 +84,15 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     fit over the sensors gives the depth. Displacements, not accelerations: the image side is
     not differenced (keypoint noise stays small), and the quadratic takes up the IMUs' bias.
 
-    The product reads IMU accelerations as second differences over +-1/15 s of positions
-    (core.acceleration: the refiner's E_acc, the network's training data), and integrated twice
-    such a reading is the position smoothed by a triangle of that half-width; the image's rise
-    is smoothed the same way before the two are compared. An IMU that reports the unsmoothed
-    acceleration of a jump rises about 3.5 % more (on our renders' jumps), so from such a log
-    the height reads that much high."""
+    acceleration (take.json's imu.acceleration) says what the log's accelerations are. A
+    sensor's reading ("measured") is the acceleration at its instant: integrated twice it is the
+    rise the image shows, compared as it is. A synthetic log's ("second_difference", what
+    training.imu_synth writes) are second differences over +-1/15 s of positions
+    (core.acceleration), and integrated twice they give the position smoothed by a triangle of
+    that half-width: the image's rise is smoothed so before the two are compared (on a grid 8
+    times finer than the video, since at 30 fps the triangle has 3 taps and a quarter too little
+    variance). Compared unsmoothed, such a log reads the height about 2.5 % low on our renders;
+    smoothed, a sensor's reading reads it about 3.5 % high."""
     fps = kp.fps
     centre = opening_burst(keypoint_vertical_acceleration(kp), fps)
     half = int(round(JUMP_WINDOW_S * fps))
@@ -101,10 +104,11 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     u = np.asarray(up_camera, dtype=np.float64)
     up = np.asarray(up_inertial, dtype=np.float64)
     columns, metres_of_rows, rows, targets, site_of_row = [], [], [], [], []
+    if acceleration not in ("measured", "second_difference"):
+        raise ValueError(f"unknown acceleration kind {acceleration!r}")
     span = span_frames(fps)
-    triangle = (span - np.abs(np.arange(1 - span, span))) / span ** 2
     interior = np.zeros(len(t), dtype=bool)
-    interior[span - 1:len(t) - span + 1] = True
+    interior[span:len(t) - span] = True                # the smoothing reaches span frames either side
     segments = limb_segments(markers, sites)
     for n, (stream, seg) in enumerate(zip(streams, segments)):
         if seg is None:
@@ -121,10 +125,8 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
         e = np.nanmean(along[seen], axis=0)
         rise_img = (point - point[seen][0]) @ (e / np.linalg.norm(e))   # Z=1 units: gain * metres / depth
         rise_img = np.interp(t, t[seen], rise_img[seen])
-        # As the IMU reading smooths it, nearly: at 30 fps the 3-tap triangle is a quarter short
-        # in variance (docs/evaluation_varied.md, fifteenth session: exact, it fits the renders'
-        # modelled readings and over-reads real, unsmoothed ones; kept until a take says which).
-        rise_img = np.convolve(rise_img, triangle, mode="same")
+        if acceleration == "second_difference":
+            rise_img = _smoothed_as_second_difference(rise_img, span)
         seen = seen & interior
         rise_imu = _double_integral(stream, t + offset_s, up)
         if rise_imu is None:
@@ -167,6 +169,16 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     return JumpDepth(depth, float(depth * np.sqrt(cov[0, 0]) / x[0]), r, (lo, hi))
 
 
+def _smoothed_as_second_difference(samples: np.ndarray, span: int, upsample: int = 8) -> np.ndarray:
+    """samples (one per frame) smoothed by the triangle of half-width `span` frames that a second
+    difference over +-span frames puts on a position, on a grid `upsample` times finer (the
+    frames joined by straight lines) and read back at the frames."""
+    fine_span = span * upsample
+    fine = np.interp(np.arange((len(samples) - 1) * upsample + 1) / upsample, np.arange(len(samples)), samples)
+    triangle = (fine_span - np.abs(np.arange(1 - fine_span, fine_span))) / fine_span ** 2
+    return np.convolve(fine, triangle, mode="same")[::upsample]
+
+
 def _double_integral(stream: SensorStream, times: np.ndarray, up: np.ndarray) -> np.ndarray | None:
     """The sensor's rise along `up` (m) at `times`, from its free acceleration integrated twice
     from the first of them the log covers (start height and speed 0); NaN at times it does not
@@ -189,13 +201,15 @@ def _double_integral(stream: SensorStream, times: np.ndarray, up: np.ndarray) ->
 
 def performer_size(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sites: ImuSites,
                    up_inertial: np.ndarray, R_i2c: np.ndarray, offset_s: float, hold: np.ndarray, template,
-                   keypoint_bias_px: float) -> PerformerSize | str:
+                   keypoint_bias_px: float, acceleration: str = "measured") -> PerformerSize | str:
     """The performer's height from the opening jump's depth (jump_depth) and the A-pose held on
     the frames `hold`, or a sentence saying why there is none. template: the body whose markers
-    define where the detector's shoulders and ankles sit."""
+    define where the detector's shoulders and ankles sit; acceleration: what the log's
+    accelerations are (jump_depth)."""
     up_camera = R_i2c @ np.asarray(up_inertial, dtype=np.float64)
     markers = template.marker_set(kp.marker_set)
-    depth = jump_depth(kp, intr, streams, sites, markers, template.rest_joints, up_inertial, up_camera, offset_s)
+    depth = jump_depth(kp, intr, streams, sites, markers, template.rest_joints, up_inertial, up_camera, offset_s,
+                       acceleration)
     if isinstance(depth, str):
         return depth
     shoulders, ankles = SHOULDERS_ANKLES[kp.marker_set]

@@ -18,7 +18,8 @@ elsewhere (read only: the keypoints file and everything else HybridCap writes st
       "imu": {"format": "generic_csv",           # generic_csv | movella_dot | mvnx | dip
               "files": ["imu.csv"],
               "options": {"units": "g"},         # generic CSV options (core.imu_log.GenericCsvOptions)
-              "sensors": {"LeftWrist": "left_lower_arm"}},   # log sensor -> body site
+              "sensors": {"LeftWrist": "left_lower_arm"},    # log sensor -> body site
+              "acceleration": "measured"},       # or "second_difference": synthetic logs (core.take_schema)
       "imu_set": "4",                           # which sites are required (core.imu_sites.SUBSETS)
       "sync": {"offset_s": 0.0},                # or "auto": estimated from a jump at the start
       "calibration": {"apose_frame": 10, "tpose_frame": 70, "yaw_deg": 0, "window": 5,
@@ -65,6 +66,7 @@ class Take:
     camera: dict = field(default_factory=dict)
     performer: dict = field(default_factory=dict)
     external_inputs: bool = False               # video / logs may be shared footage outside the folder
+    imu_acceleration: str = "measured"          # "second_difference": the log's are the model's (synthetic)
     _imu: ImuRecording | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -162,7 +164,7 @@ def load_take(folder) -> Take:
     offset = d.get("sync", {}).get("offset_s", 0.0)
     return Take(root, video, keypoints, openpose, fmt, files, dict(imu.get("options", {})), imu.get("sensors"),
                 d.get("imu_set", "4"), offset, dict(d.get("calibration", {})), dict(d.get("camera", {})),
-                dict(d.get("performer", {})), external)
+                dict(d.get("performer", {})), external, imu.get("acceleration", "measured"))
 
 
 def write_take_json(folder, data: dict) -> Path:

@@ -24,6 +24,9 @@ from .imu_log import GENERIC_OPTION_CHOICES
 from .imu_sites import SITE_NAMES, SUBSETS
 
 IMU_FORMATS = tuple(FORMATS)         # the registry's names (core.imu_formats)
+# What a log's accelerations are: a sensor's reading ("measured", the default), or central second
+# differences of positions over +-1/15 s (core.acceleration), as training.imu_synth writes them.
+ACCELERATION_KINDS = ("measured", "second_difference")
 
 
 class Spec:
@@ -189,6 +192,7 @@ SCHEMA = Obj({
         "options": Obj({k: Choice(v) for k, v in GENERIC_OPTION_CHOICES.items()},
                        example='{"units": "g"}'),
         "sensors": MapOf(Choice(SITE_NAMES), "an object mapping log sensor names to body sites"),
+        "acceleration": Choice(ACCELERATION_KINDS),
     }, required=("format", "files"), example='{"format": "generic_csv", "files": ["imu.csv"]}'),
     "imu_set": Choice(tuple(SUBSETS)),
     "sync": Obj({"offset_s": Either((Number(-3600, 3600), Choice(("auto",))),

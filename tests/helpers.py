@@ -339,10 +339,11 @@ def jump_take(template, offset, fps=30.0, imu_rate=100.0, seconds=6.0, noise=0.0
 def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, scale=1.0, height_m=None,
                  pitch_deg=0.0):
     """The demo take's dance with the torso held upright (spine, neck, head and the pelvis's
-    tilt straightened; the pelvis keeps its heading and path) before a level camera:
-    projected keypoints, 4 IMUs at 60 Hz from the same motion, and the true calibration
-    written as calibration.json. scale: the performer that many times the template's size
-    (height_m: the height take.json gives, if any). pitch_deg: the camera instead looks down
+    tilt straightened; the pelvis keeps its heading and path, the thighs their turn) before a
+    level camera: projected keypoints, 4 IMUs at 60 Hz from the same motion (second differences
+    over +-1/15 s, as training.imu_synth models them, and take.json says so), and the true
+    calibration written as calibration.json. scale: the performer that many times the template's
+    size (height_m: the height take.json gives, if any). pitch_deg: the camera instead looks down
     that much (turned about the performer's mean pelvis, at the same distance; take.json and
     the calibration give the pitch). Returns the camera-frame joints per frame (the Motion
     with return_motion) and the first frame of the dance."""
@@ -350,6 +351,7 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
     from pathlib import Path
 
     from core import camera as cam
+    from core.acceleration import padded_second_difference, span_frames
     from core.calibration import Calibration, camera_from_world_tilt
     from core.frames import ZUP_TO_YUP
     from core.imu_log import ImuRecording, SensorStream, write_generic_csv
@@ -368,7 +370,10 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
     facing = np.diag([1.0, -1.0, -1.0])                  # an upright body facing a level camera
     forward = np.einsum("fij,j->fi", facing.T @ local[:, 0], [0.0, 0.0, 1.0])
     yaw = np.arctan2(forward[:, 0], forward[:, 2])
-    local[:, 0] = facing @ axis_rotation(1, yaw)
+    upright = facing @ axis_rotation(1, yaw)
+    for hip in ("left_hip", "right_hip"):               # the thighs keep their turn in the camera frame
+        local[:, JOINT_INDEX[hip]] = upright.transpose(0, 2, 1) @ local[:, 0] @ local[:, JOINT_INDEX[hip]]
+    local[:, 0] = upright
     for name in ("spine1", "spine2", "spine3", "neck", "head"):
         local[:, JOINT_INDEX[name]] = np.eye(3)
     template = template.scaled(scale) if scale != 1.0 else template
@@ -388,14 +393,15 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
     Gi, Ji = m60.forward()
     sites = template.imu_sites()
     t = np.arange(len(m60)) / 60.0
-    acc_cam = np.gradient(np.gradient(sites.positions(Gi, Ji), t, axis=0), t, axis=0)
+    acc_cam = padded_second_difference(sites.positions(Gi, Ji), 60.0, span_frames(60.0))   # as imu_synth models
     R_i2c = tilt @ facing @ axis_angle_to_matrix(np.array([0.0, 0.7, 0.0])) @ ZUP_TO_YUP
     R_s2b = axis_angle_to_matrix(rng.normal(size=(len(sites), 3)))
     streams = {name: SensorStream(name, t, matrix_to_quat(R_i2c.T @ Gi[:, b] @ R_s2b[k]), acc_cam[:, k] @ R_i2c)
                for k, (name, b) in enumerate(zip(sites.names, sites.bones))}
     write_generic_csv(ImuRecording(streams, "z"), folder / "imu.csv")
     (folder / "take.json").write_text(json.dumps({
-        "keypoints": "kp.npz", "imu": {"format": "generic_csv", "files": ["imu.csv"]}, "sync": {"offset_s": 0.0},
+        "keypoints": "kp.npz", "imu": {"format": "generic_csv", "files": ["imu.csv"], "acceleration": "second_difference"},
+        "sync": {"offset_s": 0.0},
         "calibration": {"apose_frame": spec["calibration"]["apose_frame"],
                         "tpose_frame": spec["calibration"]["tpose_frame"], "pitch_deg": pitch_deg},
         "camera": spec["camera"], **({"performer": {"height_m": height_m}} if height_m else {})}, indent=2))

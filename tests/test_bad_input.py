@@ -129,6 +129,7 @@ def test_shared_footage_is_read_but_the_cache_is_written_inside_the_take(take, t
     (lambda d: d.update(performer={"height_m": 17}),
      ['"performer.height_m" must be a number of metres from 0.5 to 2.5, "estimate" or "template"']),
     (lambda d: d["imu"].update(sensors={"left_lower_arm": "left_forearm"}), ['"imu.sensors.left_lower_arm" must be one of']),
+    (lambda d: d["imu"].update(acceleration="raw"), ['"imu.acceleration" must be one of', '"measured"']),
 ])
 def test_take_json_type_errors_are_one_sentence_before_any_work(take, capsys, monkeypatch, change, needles):
     import core.take_calibration
@@ -144,6 +145,9 @@ def test_the_calibration_keys_being_added_are_accepted(take):
         pitch_deg=4.0, roll_deg=-1.5, yaw_deg=10, window=3))
     t = load_take(take)
     assert t.performer == {"height_m": 1.72} and t.calibration["roll_deg"] == -1.5
+    assert t.imu_acceleration == "measured"                  # a sensor's reading unless take.json says
+    _edit(take, lambda d: d["imu"].update(acceleration="second_difference"))
+    assert load_take(take).imu_acceleration == "second_difference"
 
 
 def test_write_take_json_is_checked_and_atomic(take):

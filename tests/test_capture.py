@@ -73,7 +73,11 @@ def test_capture_survives_dropouts_and_short_keypoints(template, tmp_path):
 def test_openpose_layouts_capture_about_as_well_as_blazepose(tmp_path, template, layout):
     """OpenPose takes are mapped onto the network's BlazePose-33 input (the same landmarks,
     the nearest for the rest). The demo take's true motion projected in each layout (2 px
-    noise): BlazePose 63.2, BODY_25 62.5, COCO-18 68.0 mm MPJPE refined (measured 2026-12-15)."""
+    noise): BlazePose 63.2, BODY_25 62.5, COCO-18 68.0 mm MPJPE refined (measured 2026-12-15).
+    The performer is given as the template's size, so the layouts are compared on the mapping
+    alone: the height from the jump differs between them (over five noise draws of this take,
+    2026-12-22: BlazePose 1.68 m, BODY_25 1.72, COCO-18 1.72 for 1.67; with this draw COCO-18
+    reads 1.78, and its body that much larger scores 62.7 mm)."""
     from core import camera as cam
     from core.keypoints import Keypoints
     from core.metrics import mpjpe
@@ -92,12 +96,14 @@ def test_openpose_layouts_capture_about_as_well_as_blazepose(tmp_path, template,
         px += rng.normal(scale=2.0, size=px.shape)
         Keypoints(name, px, np.ones(px.shape[:2]), 640, 480, gt.fps, "projected").save(take / "kp.npz")
         spec["keypoints"] = "kp.npz"
+        spec["performer"] = {"height_m": "template"}
         (take / "take.json").write_text(json.dumps(spec))
         result = capture(load_take(take), mode="offline", refine=False)
         scores[name] = mpjpe(result.motion.joints[first:], gt.joints[first:len(result.motion.joints)])
         if name != "blazepose33":
             assert any(f"{layout} keypoints mapped onto the network's blazepose33 input" in n for n in result.notes)
-    # The network alone (the refiner would take minutes here): measured 74.3 / 73.4 / 81.1 mm.
+    # The network alone (the refiner would take minutes here): measured 74.3 / 73.4 / 81.1 mm;
+    # 2026-12-22, the template's size: 49.9 / 48.4 / 51.0.
     assert scores[layout] < scores["blazepose33"] * 1.15, scores
 
 
@@ -109,7 +115,9 @@ def test_an_upright_torso_is_captured_upright(tmp_path, template):
     after the contact term and the batched refiner, when E_3D held every joint in the camera frame
     (the pelvis dragged under a held upper body). With E_3D holding the pelvis and the shape
     relative to it, and the torso member fine-tuned on levelled views: -1.1 / -8.6; with the
-    offline smoothing -8.7."""
+    offline smoothing -8.7. Since 2026-12-22 (sixteenth session) the take's thighs keep their turn
+    (straightening the pelvis had folded the body 23 degrees at the hips, where the dance's median
+    is 9) and its accelerations are second differences: +5.1 / -2.5."""
     from core.metrics import torso_lean_mm
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template)
@@ -131,7 +139,11 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     2.9 % x sin(12 deg) x its length, -3 mm, of lean without leaning (measured: pitch 12
     -6.5 / -17.1 raw, -3.4 / -13.5 scale-free; with the true height -3.6 / -14.0; pitch -10
     -2.5 / -11.2 raw, -3.6 / -12.5 scale-free). The captured motion is in the camera frame (its
-    pelvis where the truth's is, within 0.2 m)."""
+    pelvis where the truth's is, within 0.2 m). With the take's thighs keeping their turn and its
+    accelerations read as the second differences they are (2026-12-22, sixteenth session; height
+    1.69 and 1.66 m): pitch 12 +6.3 / -6.1 scale-free, pelvis 0.05 m off; pitch -10 +1.2 / -4.1,
+    0.03 m. The torso pair trained on the torso-matched data (not shipped) refines pitch 12 to
+    -15.1: E_ori on the forearms with E_2D turns its spine (docs/evaluation_varied.md)."""
     from core.metrics import torso_lean_mm
     from helpers import upright_take
     truth, first = upright_take(tmp_path / "take", template, pitch_deg=pitch_deg)
@@ -150,9 +162,9 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
 
 def test_a_tall_performer_is_placed_at_depth_from_the_jump_or_the_height_take_json_gives(tmp_path, template):
     """A performer 8 % taller than the template: solved as the template (performer.height_m
-    "template"), the pelvis lands about 8 % too near; sized from the opening jump (the default:
-    from this take's exact accelerations it reads 2 % high, core.performer_size), or with the
-    height in take.json, within 4 % and 2 % of its depth."""
+    "template"), the pelvis lands about 8 % too near; sized from the opening jump (the default,
+    core.performer_size), or with the height in take.json, within 4 % and 2 % of its depth
+    (measured 2026-12-22, sixteenth session: -7.6, +0.7 and -0.1 %)."""
     from helpers import upright_take
     height = 1.08 * template.height
     bias = {}

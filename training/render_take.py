@@ -285,7 +285,7 @@ def render_take(clip: Motion, out: Path, seconds: float = 8.0, fps: float = 30.0
         del calibration["yaw_deg"], calibration["pitch_deg"]
     (out / "take.json").write_text(json.dumps({
         "video": "video.mp4",
-        "imu": {"format": "generic_csv", "files": ["imu.csv"]},
+        "imu": {"format": "generic_csv", "files": ["imu.csv"], "acceleration": "second_difference"},
         "imu_set": "4",
         "sync": {"offset_s": imu_offset if c.blind_calibration else "auto"},
         "calibration": calibration,
