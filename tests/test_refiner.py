@@ -288,21 +288,27 @@ def test_the_demo_truth_lies_inside_the_joint_limits():
     assert (moved[:, body] > 1.0).mean() < 0.002, (moved[:, body] > 1.0).mean(0)
 
 
-def test_a_refiner_started_at_the_truth_stays_there(template, tmp_path):
+@pytest.mark.parametrize("pitch_deg", [0.0, 12.0, -10.0])
+def test_a_refiner_started_at_the_truth_stays_there(template, tmp_path, pitch_deg):
     """Exact keypoints, IMU orientations and calibration, the network's output replaced by the
-    truth: the refiner moves the joints by millimetres and leaves the torso upright."""
-    from dataclasses import replace
-
+    truth: the refiner moves the joints by millimetres and leaves the torso upright, also where
+    the camera is pitched and the stages work in the levelled view (measured 2026-12-22: lean
+    +0.7, -0.7, -0.3 mm; 1.9, 3.2, 1.8 mm MPJPE)."""
     from core.capture import load_inputs, run_refiner
     from core.network import NetworkOutput
     from core.take import load_take
     from helpers import upright_take
-    motion, first = upright_take(tmp_path / "take", template, return_motion=True)
+    motion, first = upright_take(tmp_path / "take", template, return_motion=True, pitch_deg=pitch_deg)
     inputs = load_inputs(load_take(tmp_path / "take"))
     G, J = motion.forward()
-    net = NetworkOutput(J - J[:, :1], motion.local_rots, G, J - J[:, :1], J[:, 0])
-    local, root = run_refiner(net, J[:, 0].copy(), inputs, RefinerConfig(fps=inputs.fps), "streaming")
+    V = np.asarray(inputs.view)                          # camera = V @ levelled
+    local0 = motion.local_rots.copy()
+    local0[:, 0] = V.T @ local0[:, 0]
+    Jl, Gl = J @ V, np.einsum("ji,fkjl->fkil", V, G)
+    net = NetworkOutput(Jl - Jl[:, :1], local0, Gl, Jl - Jl[:, :1], Jl[:, 0])
+    local, root = run_refiner(net, Jl[:, 0].copy(), inputs, RefinerConfig(fps=inputs.fps), "streaming")
     G2, J2 = forward_kinematics(local, template.rest_joints, root - template.rest_joints[0])
+    J2 = J2 @ V.T
     lean_mm = torso_lean_mm(J2[first:], J[first:])
     assert abs(lean_mm) < 3.0, lean_mm
     assert mpjpe(J2[first:], J[first:]) < 5.0           # mm, root-aligned
