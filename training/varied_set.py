@@ -227,7 +227,8 @@ without rendering). The takes are not in git. Each is {SIZE[0]}x{SIZE[1]} at {FP
 calibration prelude (stand, jump, A-pose held over frames {p['holds']['apose'][0]}-{p['holds']['apose'][1]}, raise, T-pose held over frames
 {p['holds']['tpose'][0]}-{p['holds']['tpose'][1]}; take.json names frames {p['frame']['apose']} and {p['frame']['tpose']}), then {SECONDS:g} s of the clip (from frame {p['clip']}; 05_16
 has only 4.4 s). IMUs: 4 sensors at 60 Hz, random inertial heading, sync offset 0 (take.json says
-so); take.json gives no camera pitch, roll or yaw.
+so), accelerations as second differences over +-1/15 s (take.json's `imu.acceleration` says so);
+take.json gives no camera pitch, roll or yaw.
 
 | take | clip | axes | conditions |
 | --- | --- | --- | --- |
