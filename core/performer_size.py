@@ -13,7 +13,7 @@ its length in metres; against the template's markers (core.markers, with the det
 marker model) it scales the template's height (performer_size).
 
 Measured (README, "The performer's height"): on the 28 renders and the demo take -0.9 % (sd
-1.3); from their true motion read as a sensor's readings -1.4 % (sd 1.1). A clap, or no jump
+1.3); from their true motion read as a sensor's readings -1.3 % (sd 1.2). A clap, or no jump
 in the opening seconds, gives no estimate, and the reason says so.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .acceleration import span_frames
+from .acceleration import ACC_SPAN_S
 from .camera import Intrinsics
 from .imu_log import SensorStream
 from .imu_sites import ImuSites
@@ -30,6 +30,7 @@ from .keypoints import Keypoints, canonicalize
 from .skeleton import BONE_CHILD, JOINT_INDEX
 from .sync import keypoint_vertical_acceleration, opening_burst, torso_centre
 from .take_calibration import limb_segments
+from .take_schema import ACCELERATION_KINDS
 
 # joint index -> its limb child's index (the far end of the bone a sensor sits on)
 BONE_CHILD_INDEX = {JOINT_INDEX[a]: JOINT_INDEX[b] for a, b in BONE_CHILD.items()}
@@ -39,7 +40,7 @@ MIN_JUMP_CORRELATION = 0.8    # the image and the IMUs must tell the same rise
 MIN_JUMP_RISE_M = 0.02        # RMS over the window: a clap or a shrug is no jump
 SCALE_RANGE = (0.75, 1.3)     # of the template's height; outside it the estimate is refused
 # The method's own error, relative, beyond the fit's noise: on the renders with MediaPipe -0.9 %
-# (sd 1.3, worst -4.4), -1.4 % from their true motion (README, "The performer's height").
+# (sd 1.3, worst -4.4), -1.3 % from their true motion (README, "The performer's height").
 SYSTEMATIC_REL = 0.02
 # (shoulders, ankles) per keypoint layout
 SHOULDERS_ANKLES = {"blazepose33": (("left_shoulder", "right_shoulder"), ("left_ankle", "right_ankle")),
@@ -91,8 +92,9 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     (core.acceleration), and integrated twice they give the position smoothed by a triangle of
     that half-width: the image's rise is smoothed so before the two are compared (on a grid 8
     times finer than the video, since at 30 fps the triangle has 3 taps and a quarter too little
-    variance). Compared unsmoothed, such a log reads the height about 2.5 % low on our renders;
-    smoothed, a sensor's reading reads it about 3.5 % high."""
+    variance). Read as the other kind, a log with a sharp push-off and landing puts the body
+    about 3 % too near (a second-difference log read as measured) or 4 % too far (the other way;
+    tests/test_performer_size.py)."""
     fps = kp.fps
     centre = opening_burst(keypoint_vertical_acceleration(kp), fps)
     half = int(round(JUMP_WINDOW_S * fps))
@@ -104,11 +106,11 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     u = np.asarray(up_camera, dtype=np.float64)
     up = np.asarray(up_inertial, dtype=np.float64)
     columns, metres_of_rows, rows, targets, site_of_row = [], [], [], [], []
-    if acceleration not in ("measured", "second_difference"):
+    if acceleration not in ACCELERATION_KINDS:
         raise ValueError(f"unknown acceleration kind {acceleration!r}")
-    span = span_frames(fps)
+    reach = int(np.ceil(ACC_SPAN_S * fps)) if acceleration == "second_difference" else 0
     interior = np.zeros(len(t), dtype=bool)
-    interior[span:len(t) - span] = True                # the smoothing reaches span frames either side
+    interior[reach:len(t) - reach] = True              # frames the smoothing fills from outside the window
     segments = limb_segments(markers, sites)
     for n, (stream, seg) in enumerate(zip(streams, segments)):
         if seg is None:
@@ -126,7 +128,7 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
         rise_img = (point - point[seen][0]) @ (e / np.linalg.norm(e))   # Z=1 units: gain * metres / depth
         rise_img = np.interp(t, t[seen], rise_img[seen])
         if acceleration == "second_difference":
-            rise_img = _smoothed_as_second_difference(rise_img, span)
+            rise_img = _smoothed_as_second_difference(rise_img, fps)
         seen = seen & interior
         rise_imu = _double_integral(stream, t + offset_s, up)
         if rise_imu is None:
@@ -169,13 +171,16 @@ def jump_depth(kp: Keypoints, intr: Intrinsics, streams: list[SensorStream], sit
     return JumpDepth(depth, float(depth * np.sqrt(cov[0, 0]) / x[0]), r, (lo, hi))
 
 
-def _smoothed_as_second_difference(samples: np.ndarray, span: int, upsample: int = 8) -> np.ndarray:
-    """samples (one per frame) smoothed by the triangle of half-width `span` frames that a second
-    difference over +-span frames puts on a position, on a grid `upsample` times finer (the
-    frames joined by straight lines) and read back at the frames."""
-    fine_span = span * upsample
+def _smoothed_as_second_difference(samples: np.ndarray, fps: float, upsample: int = 8) -> np.ndarray:
+    """samples (one per frame at fps) smoothed by the triangle of half-width ACC_SPAN_S that a
+    second difference over +-ACC_SPAN_S puts on a position, on a grid `upsample` times finer
+    (the frames joined by straight lines; so the width is not rounded to whole frames) and read
+    back at the frames."""
+    fine_span = max(1, int(round(ACC_SPAN_S * fps * upsample)))
     fine = np.interp(np.arange((len(samples) - 1) * upsample + 1) / upsample, np.arange(len(samples)), samples)
     triangle = (fine_span - np.abs(np.arange(1 - fine_span, fine_span))) / fine_span ** 2
+    if len(fine) < len(triangle):                      # too short to smooth ("same" would return the kernel's length)
+        return np.asarray(samples, dtype=np.float64)
     return np.convolve(fine, triangle, mode="same")[::upsample]
 
 

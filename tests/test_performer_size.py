@@ -81,7 +81,7 @@ def test_the_opening_jump_gives_the_depth_and_the_held_pose_the_height(template,
 def test_the_depth_needs_to_know_what_the_logs_accelerations_are(template):
     """The jump's push-off and landing are sharp: a second-difference log read as a sensor's
     instant reading puts the body about 3 % too near, a sensor's read as second differences
-    about 4 % too far (measured -3.2 / +3.6 %; each read as what it is: -0.1 / +0.3 %)."""
+    about 4 % too far (measured -3.0 / +3.6 %; each read as what it is: -0.1 / +0.7 %)."""
     errors = {}
     for kind in ("second_difference", "measured"):
         kp, intr, streams, sites, truth_depth = jumping_take(template, 1.0, acceleration=kind)

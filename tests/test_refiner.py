@@ -293,12 +293,13 @@ def test_a_refiner_started_at_the_truth_stays_there(template, tmp_path, pitch_de
     """Exact keypoints, IMU orientations and calibration, the network's output replaced by the
     truth: the refiner moves the joints by millimetres and leaves the torso upright, also where
     the camera is pitched and the stages work in the levelled view (measured 2026-12-22: lean
-    +0.7, -0.7, -0.3 mm; 1.9, 3.2, 1.8 mm MPJPE)."""
+    +0.3, +0.2, +0.4 mm; 1.6, 1.7, 1.7 mm MPJPE)."""
     from core.capture import load_inputs, run_refiner
     from core.network import NetworkOutput
     from core.take import load_take
     from helpers import upright_take
-    motion, first = upright_take(tmp_path / "take", template, return_motion=True, pitch_deg=pitch_deg)
+    motion, first = upright_take(tmp_path / "take", template, return_motion=True, pitch_deg=pitch_deg,
+                                 height_m=template.height)       # the body the truth was made with
     inputs = load_inputs(load_take(tmp_path / "take"))
     G, J = motion.forward()
     V = np.asarray(inputs.view)                          # camera = V @ levelled
