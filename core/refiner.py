@@ -85,7 +85,10 @@ class RefinerConfig:
     gamma_network: float = 0.1    # trust in the network's accelerations of unobserved sites
     iterations: int = 4           # the paper's 4 LM iterations
     solver: str = "lm"            # "lm": bounded Levenberg-Marquardt below; "scipy": least_squares (trf)
-    damping: float = 1.0          # lm: initial damping, relative to diag(J^T J) (see bounded_lm)
+    damping: float = 0.3          # lm: initial damping, relative to diag(J^T J) (see bounded_lm). 1.0 held
+                                  # the 4 iterations short of the optimum: the forearms' E_ori turned the
+                                  # spine on the way (upright take 12 deg below, -15.1 mm of lean; 0.3: -11.5);
+                                  # synthetic test split 59.6 -> 58.9 mm (docs/evaluation_varied.md, 17th session)
     sweeps: int = 1               # offline: centred passes after the streaming one
     workers: int = 1              # offline: processes, each solving one window of the sequence
     window_overlap: int = 30      # offline with workers: frames shared by neighbouring windows
