@@ -87,8 +87,9 @@ class RefinerConfig:
     solver: str = "lm"            # "lm": bounded Levenberg-Marquardt below; "scipy": least_squares (trf)
     damping: float = 0.3          # lm: initial damping, relative to diag(J^T J) (see bounded_lm). 1.0 held
                                   # the 4 iterations short of the optimum: the forearms' E_ori turned the
-                                  # spine on the way (upright take 12 deg below, -15.1 mm of lean; 0.3: -11.5);
-                                  # synthetic test split 59.6 -> 58.9 mm (docs/evaluation_varied.md, 17th session)
+                                  # spine on the way (upright take, camera pitched 12 down: -15.1 mm of
+                                  # lean; 0.3: -11.5); synthetic test split 59.6 -> 58.9 mm
+                                  # (docs/evaluation_varied.md, seventeenth session)
     sweeps: int = 1               # offline: centred passes after the streaming one
     workers: int = 1              # offline: processes, each solving one window of the sequence
     window_overlap: int = 30      # offline with workers: frames shared by neighbouring windows
