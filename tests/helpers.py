@@ -400,7 +400,8 @@ def upright_take(folder, template, seed=0, noise_px=1.0, return_motion=False, sc
                for k, (name, b) in enumerate(zip(sites.names, sites.bones))}
     write_generic_csv(ImuRecording(streams, "z"), folder / "imu.csv")
     (folder / "take.json").write_text(json.dumps({
-        "keypoints": "kp.npz", "imu": {"format": "generic_csv", "files": ["imu.csv"], "acceleration": "second_difference"},
+        "keypoints": "kp.npz",
+        "imu": {"format": "generic_csv", "files": ["imu.csv"], "acceleration": "second_difference"},
         "sync": {"offset_s": 0.0},
         "calibration": {"apose_frame": spec["calibration"]["apose_frame"],
                         "tpose_frame": spec["calibration"]["tpose_frame"], "pitch_deg": pitch_deg},

@@ -141,8 +141,8 @@ def test_a_pitched_camera_does_not_lean_the_captured_torso(tmp_path, template, p
     -2.5 / -11.2 raw, -3.6 / -12.5 scale-free). The captured motion is in the camera frame (its
     pelvis where the truth's is, within 0.2 m). With the take's thighs keeping their turn and its
     accelerations read as the second differences they are (2026-12-22, sixteenth session; height
-    1.69 and 1.66 m), with the pair shipped then: pitch 12 +6.3 / -6.1 scale-free, pelvis 0.05 m off; pitch -10 +1.2 / -4.1,
-    0.03 m. The torso pair trained on the torso-matched data (shipped since the seventeenth
+    1.69 and 1.66 m), with the pair shipped then: pitch 12 +6.3 / -6.1 scale-free, pelvis 0.05 m
+    off; pitch -10 +1.2 / -4.1, 0.03 m. The torso pair trained on the torso-matched data (shipped since the seventeenth
     session) refined pitch 12 to -15.1 with the LM's damping at 1.0: E_ori on the forearms with
     E_2D turned its spine within the 4 iterations; with the damping 0.3 it reads network / refined
     -6.2 / -11.5 (pitch 12), -2.0 / -7.7 (pitch -10) (docs/evaluation_varied.md)."""

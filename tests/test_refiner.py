@@ -116,7 +116,7 @@ def test_the_prior_keeps_the_chain_ends_near_the_network_where_their_keypoints_a
     network = end_error(s["noisy"])
     assert errors[0.0] > 1.3 * network, (errors, network)              # without: past the network's error
     assert errors[1.0] < 0.75 * errors[0.0], (errors, network)
-    assert mpjpes[1.0] < mpjpes[0.0] + 4.5, mpjpes                     # the joints within 4.5 mm (offline 66 and 70 here)
+    assert mpjpes[1.0] < mpjpes[0.0] + 4.5, mpjpes         # the joints within 4.5 mm (offline 66 and 70 here)
 
 
 def test_streaming_and_offline_agree(template):
