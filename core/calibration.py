@@ -93,7 +93,7 @@ class Calibration:
     pitch_deg: float = 0.0
     offset_s: float = 0.0                     # IMU time minus video time used (and found) for the take
     roll_deg: float = 0.0
-    tilt_source: str = "level"                # "given", "estimated" or "level"
+    tilt_source: str = "level"                # "given", "scene", "estimated", "floor" or "level"
     tilt_sigma_deg: tuple[float, float] | None = None     # (pitch, roll) 1-sigma when estimated
     held_deviation_deg: dict[str, tuple[float, float]] = field(default_factory=dict)  # site -> (A, T) from canonical
     held_canonically: tuple[str, ...] | None = None  # sites whose two frames agree with the canonical poses

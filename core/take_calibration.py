@@ -16,6 +16,7 @@ from .keypoints import Keypoints, load_keypoints
 from .limb_planes import LimbPlaneFit, fit_limb_planes
 from .openpose import read_openpose_folder
 from .rotations import quat_to_matrix, rotation_between_vectors
+from .scene_tilt import MAX_SIGMA_DEG as SCENE_MAX_SIGMA_DEG, estimate_scene_tilt
 from .sync import SyncEstimate, estimate_offset
 from .take import Take
 from .template import load_template
@@ -157,7 +158,8 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
                    offset: float | str | None = None, progress: Progress | None = None,
                    roll_deg: float | None = None, body=None, tilt: str | None = None,
                    keypoints: tuple[Keypoints, str] | None = None, floor: bool = True,
-                   floor_tilt: tuple[float, tuple[float, float]] | None = None) -> TakeCalibration:
+                   floor_tilt: tuple[float, tuple[float, float]] | None = None,
+                   scene_lines: bool = True) -> TakeCalibration:
     """Arguments left None come from take.json; the result is saved to calibration.json.
 
     A pose frame that take.json does not give, or gives outside the video, is looked
@@ -165,7 +167,9 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     holds the pose does calibration stop. Frames passed as arguments are used as given.
 
     The camera's pitch and roll: as given (argument or take.json calibration.pitch_deg /
-    roll_deg; one given means the other is 0), else the limb-plane fit's estimate over the
+    roll_deg; one given means the other is 0), else (with scene_lines, and calibration.tilt
+    not "level") from the room's straight lines where they fix both within
+    core.scene_tilt.MAX_SIGMA_DEG (_scene_tilt), else the limb-plane fit's estimate over the
     whole take (core.limb_planes) as calibration.tilt says (auto: where it stands out of
     its uncertainty; estimate; level). Then the closed-form two-frame calibration against
     the canonical poses (core.calibration: tilt from gravity, heading from the arms'
@@ -239,12 +243,20 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
 
     if floor_tilt is not None:
         pitch_deg = floor_tilt[0]
+    scene = None
+    if scene_lines and floor_tilt is None and pitch_deg is None and roll_deg is None and tilt_mode != "level" \
+            and take.video is not None:
+        scene = _scene_tilt(take, kp, intrinsics, tilt_mode, notes)
+        if scene is not None:
+            pitch_deg, roll_deg = scene[0]
     numbers = pitch_deg is not None or roll_deg is not None
     given = numbers or tilt_mode == "level"
     tilt = (float(pitch_deg or 0.0), float(roll_deg or 0.0)) if given else None
     source, sigma = ("given" if numbers else "level"), None
     if floor_tilt is not None:
         source, sigma = "floor", tuple(float(v) for v in floor_tilt[1])
+    if scene is not None:
+        source, sigma = "scene", scene[1]
     fit_pitch = None                   # (estimate, sigma) of the limb-plane fit's pitch, where it made one
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
@@ -373,6 +385,26 @@ def floor_checked(take: Take, calibration: Calibration, fit_pitch: tuple[float, 
                            keypoints=keypoints, floor=False, floor_tilt=(pitch, (sigma, roll_sigma)))
     again.notes = notes + [n for n in again.notes[1:] if n not in notes]
     return again
+
+
+def _scene_tilt(take: Take, kp: Keypoints, intrinsics, tilt_mode: str,
+                notes: list[str]) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """((pitch, roll), (their sigmas)) from the room's lines (core.scene_tilt) where they fix both;
+    with tilt "auto" an angle within its uncertainty of level is taken as level (level_or_tilted),
+    as for the limb-plane fit's. None, with a note saying why, where the lines do not fix them."""
+    found = estimate_scene_tilt(take.video, kp.pixels, kp.confidence, intrinsics)
+    if isinstance(found, str):
+        notes.append(f"camera tilt not taken from the video's lines: {found}")
+        return None
+    if not found.fixes_tilt:
+        notes.append(f"{found.describe()}: not sure enough to use (more than {SCENE_MAX_SIGMA_DEG:g} deg)")
+        return None
+    estimate = (found.pitch_deg, found.roll_deg)
+    tilt = estimate if tilt_mode == "estimate" else \
+        tuple(v if abs(v) > level_or_tilted(s, p) else 0.0
+              for v, s, p in zip(estimate, found.sigma_deg, TILT_PRIOR_DEG))
+    notes.append(f"{found.describe()}; used: pitch {tilt[0]:+.1f}, roll {tilt[1]:+.1f} deg")
+    return tuple(float(v) for v in tilt), found.sigma_deg
 
 
 def _held_canonically(calibration: Calibration, site: str) -> bool:
