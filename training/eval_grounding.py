@@ -37,7 +37,8 @@ from core.motion import Motion, in_world, load_motion, standing_camera
 from core.network import NETWORK_PATH, HybridCapNetwork
 from core.refiner import RefinerConfig
 from core.root_solve import solve_root
-from core.take import load_take
+
+from .eval_tables import freshly_calibrated
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -73,7 +74,7 @@ def score(J: np.ndarray, world: np.ndarray, truth: np.ndarray, truth_w: np.ndarr
 
 
 def evaluate(take_dir: Path, net: HybridCapNetwork) -> dict:
-    take = load_take(take_dir)
+    take = freshly_calibrated(take_dir)
     gt = load_motion(take_dir / "gt.npz")
     inputs = load_inputs(take, None, None, net.marker_set)
     out = run_network(net, inputs)

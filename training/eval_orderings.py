@@ -27,7 +27,7 @@ from pathlib import Path
 from core.network import HybridCapNetwork
 
 from .dataset import iter_sequences
-from .eval_tables import Row, evaluate, source_of, synthetic_inputs
+from .eval_tables import Row, evaluate, freshly_calibrated, source_of, synthetic_inputs
 
 TAKE_ROWS = (
     Row("takes", "rgb_only", "rgb_only", None),
@@ -71,12 +71,11 @@ def cached_take_inputs(take_dir: Path, fresh: bool = False) -> tuple[dict, dict]
     """training.eval_tables.take_inputs, with core.capture.load_inputs's result kept in
     take_dir/inputs.pkl; returns the inputs and where they came from (commit, time)."""
     from core.capture import load_inputs
-    from core.take import load_take
     cache = take_dir / "inputs.pkl"
     if cache.exists() and not fresh:
         made = pickle.loads(cache.read_bytes())
     else:
-        made = {"inputs": load_inputs(load_take(take_dir)), "commit": _git("rev-parse", "HEAD"),
+        made = {"inputs": load_inputs(freshly_calibrated(take_dir)), "commit": _git("rev-parse", "HEAD"),
                 "core_uncommitted": _git("status", "--porcelain", "--", "core").splitlines(),
                 "made": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         cache.write_bytes(pickle.dumps(made))

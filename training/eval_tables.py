@@ -154,11 +154,22 @@ def synthetic_inputs(seq: dict) -> dict:
             "gt": joints_c, "x_for": x_for, "view": view}
 
 
-def take_inputs(take_dir: Path) -> dict:
-    """A rendered take through core.capture's own first stage (load_inputs)."""
-    from core.capture import load_inputs
+def freshly_calibrated(take_dir: Path):
+    """The take (core.take.Take) calibrated again by the code as it is, its calibration.json
+    rewritten as `hybridcap calibrate` would. core.capture.load_inputs reuses a take's
+    calibration.json, so a file left by older code would score that code's calibration (on
+    2026-12-22 files whose floor pitches came from the network shipped before moved the
+    held-out figure by 0.5 mm)."""
     from core.take import load_take
-    return source_of(load_inputs(load_take(take_dir)), take_dir)
+    from core.take_calibration import calibrate_take
+    calibrate_take(load_take(take_dir))
+    return load_take(take_dir)
+
+
+def take_inputs(take_dir: Path) -> dict:
+    """A rendered take through core.capture's own first stage (load_inputs), calibrated afresh."""
+    from core.capture import load_inputs
+    return source_of(load_inputs(freshly_calibrated(take_dir)), take_dir)
 
 
 def source_of(inputs, take_dir: Path) -> dict:
