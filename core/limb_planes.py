@@ -85,7 +85,8 @@ def heading_of(R_i2c: np.ndarray, up_inertial: np.ndarray) -> float:
     return float(np.arctan2(turn[2, 0] - turn[0, 2], turn[0, 0] + turn[2, 2]))
 
 
-def _tangent_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tangent_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors perpendicular to the unit vector s and to each other."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(s[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = np.cross(s, helper)
     e1 /= np.linalg.norm(e1)
@@ -144,6 +145,18 @@ def _swapped_frames(limbs: np.ndarray, rows, rows_mirrored, frames: int) -> np.n
     return (count >= 2) & (count == count_m) & (SWAP_GAIN * c_m < c)
 
 
+def fit_sigmas(jac: np.ndarray, residuals: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A least-squares fit's parameter sigmas (P,) from its Jacobian's SVD, and the SVD's Vt and
+    1/sv^2 (for propagating other errors). A direction the data do not fix (a singular value near
+    0) gets an infinite sigma rather than numerical noise; the residuals' variance is floored at
+    `floor` (the measurements' own scatter), or exact synthetic data would look certain."""
+    _, sv, Vt = np.linalg.svd(jac, full_matrices=False)
+    variance = max(np.sum(residuals ** 2) / max(1, len(residuals) - jac.shape[1]), floor ** 2)
+    with np.errstate(divide="ignore"):
+        inv_sv2 = np.where(sv > 1e-9 * sv[0], 1.0 / sv ** 2, np.inf)
+    return np.sqrt(variance * np.sum(Vt ** 2 * inv_sv2[:, None], axis=0)), Vt, inv_sv2
+
+
 def image_line_residual(direction: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """How far (Z=1 units) each observed end point lies off the image line that a limb of
     camera-frame `direction` (K, 3) draws from its observed start point (K, 2). Keypoint
@@ -191,7 +204,7 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
     if len(rows[0]) < 10 * N:
         return LimbPlaneFit(0.0, 0.0, R_i2c_start, s0, (np.inf,) * 3, (np.inf,) * 3, frames, np.nan, False,
                             f"too few frames with the limbs and sensors seen ({frames}) for the limb-plane fit")
-    basis = [_tangent_basis(s) for s in s0]
+    basis = [tangent_basis(s) for s in s0]
     E1, E2 = np.stack([e[0] for e in basis]), np.stack([e[1] for e in basis])
     solve_tilt = tilt_deg is None
     fixed = np.radians(tilt_deg) if not solve_tilt else None
@@ -245,14 +258,9 @@ def fit_limb_planes(canonical_kp: np.ndarray, confidence: np.ndarray, segments: 
             break
         swapped, x0 = found, fit.x
     normal, w = fitted[4], fitted[5]
-    # Covariance from the Jacobian's SVD: a direction the data do not fix (a singular value
-    # near 0) gives an infinite sigma rather than numerical noise. The residuals' variance is
-    # floored at the keypoints' own scatter, or exact synthetic data would look certain.
-    _, sv, Vt = np.linalg.svd(fit.jac, full_matrices=False)
-    variance = max(np.sum(fit.fun ** 2) / max(1, len(fit.fun) - len(x0)), RESIDUAL_FLOOR ** 2)
-    with np.errstate(divide="ignore"):
-        inv_sv2 = np.where(sv > 1e-9 * sv[0], 1.0 / sv ** 2, np.inf)
-    sig = [float(np.degrees(np.sqrt(variance * np.sum(Vt[:, i] ** 2 * inv_sv2)))) for i in range(3 if solve_tilt else 1)]
+    # The residuals' variance floored at the keypoints' own scatter (fit_sigmas).
+    sigmas, Vt, inv_sv2 = fit_sigmas(fit.jac, fit.fun, RESIDUAL_FLOOR)
+    sig = [float(np.degrees(sigmas[i])) for i in range(3 if solve_tilt else 1)]
     sigma = tuple(sig) if solve_tilt else (0.0, 0.0, sig[0])
     bias = _bias_sigma(fit, lambda rows_, vert_: residuals(fit.x, rows_, vert_), fitted, vert, Vt, inv_sv2,
                        keypoint_bias)

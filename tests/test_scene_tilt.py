@@ -27,7 +27,7 @@ def room_lines(floor=True, wall_rows=True, wall_columns=True, depth_lines=True):
     if floor:
         out += [((-4.0, 0.0, z), (4.0, 0.0, z)) for z in np.arange(-5.0, 3.01, 0.5)]
     if wall_rows:
-        out += [((-4.0, y, -5.0), (4.0, y, -5.0)) for y in np.arange(0.3, 3.01, 0.3)]
+        out += [((-4.0, y, -5.0), (4.0, y, -5.0)) for y in np.arange(0.6, 3.01, 0.6)]
     if wall_columns:
         out += [((x, 0.0, -5.0), (x, 3.0, -5.0)) for x in np.arange(-4.0, 4.01, 0.4)]
     return np.array(out, dtype=np.float64)
@@ -55,15 +55,17 @@ def write_room_video(path, ext, lines, frames=20):
     write_video(path, (room_image(ext, lines, seed=k) for k in range(frames)), 30.0)
 
 
-def no_performer(frames):
-    return np.zeros((frames, 1, 2)), np.zeros((frames, 1))
+def performer(frames):
+    """Keypoints of a small performer at the image's centre, on every frame."""
+    px = np.tile([[300.0, 200.0], [340.0, 330.0]], (frames, 1, 1))
+    return px, np.ones((frames, 2))
 
 
 @pytest.mark.parametrize("pitch,roll", [(0.0, 0.0), (5.0, -2.0), (-4.0, 1.5), (12.0, 3.0), (-10.0, -4.0)])
 def test_a_room_gives_the_camera_tilt(tmp_path, pitch, roll):
     ext = tilted_camera(pitch, roll, 4.0, 1.0)
     write_room_video(tmp_path / "room.mp4", ext, room_lines())
-    found = estimate_scene_tilt(tmp_path / "room.mp4", *no_performer(20), INTR)
+    found = estimate_scene_tilt(tmp_path / "room.mp4", *performer(20), INTR)
     assert not isinstance(found, str), found
     assert abs(found.pitch_deg - pitch) < 0.4 and abs(found.roll_deg - roll) < 0.4
     assert found.fixes_tilt and found.families[0] > 0 and len(found.families) == 3
@@ -75,18 +77,18 @@ def test_floorboards_alone_fix_the_pitch_and_wall_rows_alone_do_not(tmp_path):
     across the image only say where the horizon leans, not where it is."""
     ext = tilted_camera(6.0, 1.0, 4.0, 1.0)
     write_room_video(tmp_path / "floor.mp4", ext, room_lines(wall_rows=False, wall_columns=False))
-    found = estimate_scene_tilt(tmp_path / "floor.mp4", *no_performer(20), INTR)
+    found = estimate_scene_tilt(tmp_path / "floor.mp4", *performer(20), INTR)
     assert not isinstance(found, str) and found.families[0] == 0
     assert abs(found.pitch_deg - 6.0) < 0.5 and found.fixes_tilt
     write_room_video(tmp_path / "rows.mp4", ext, room_lines(floor=False, wall_columns=False))
-    rows = estimate_scene_tilt(tmp_path / "rows.mp4", *no_performer(20), INTR)
+    rows = estimate_scene_tilt(tmp_path / "rows.mp4", *performer(20), INTR)
     assert isinstance(rows, str) and "too few to fix" in rows
 
 
 def test_a_plain_backdrop_gives_no_tilt(tmp_path):
     write_video(tmp_path / "plain.mp4", (room_image(tilted_camera(0, 0, 4, 1), np.zeros((0, 2, 3)), seed=k)
                                          for k in range(10)), 30.0)
-    found = estimate_scene_tilt(tmp_path / "plain.mp4", *no_performer(10), INTR)
+    found = estimate_scene_tilt(tmp_path / "plain.mp4", *performer(10), INTR)
     assert isinstance(found, str) and "no straight lines" in found
 
 
@@ -146,3 +148,64 @@ def test_a_real_video_before_a_plain_curtain_gives_no_tilt(fov):
     found = estimate_scene_tilt(REAL_VIDEO, kp.pixels, kp.confidence,
                                 cam.Intrinsics.from_fov(info.width, info.height, fov))
     assert isinstance(found, str) or not found.fixes_tilt
+
+
+def _room_take(tmp_path, template, video_frames=None, **kwargs):
+    """A deviating_take (pitch 5, roll -2) with a video of a room, or of the frames given."""
+    take_dir = tmp_path / "take"
+    truth = deviating_take(take_dir, template, 5.0, -2.0, seed=2, noise_px=1.0, **kwargs)
+    frames = len(truth["joints_cam"])
+    if video_frames is None:
+        ext = tilted_camera(5.0, -2.0, 4.0, template.rest_joints[0, 1])
+        write_room_video(take_dir / "video.mp4", ext, room_lines(), frames=frames)
+    else:
+        write_video(take_dir / "video.mp4", video_frames(frames), 30.0)
+    spec = json.loads((take_dir / "take.json").read_text())
+    spec["video"] = "video.mp4"
+    (take_dir / "take.json").write_text(json.dumps(spec))
+    return take_dir, truth
+
+
+def test_a_given_tilt_does_not_read_the_lines(tmp_path, template, monkeypatch):
+    import core.take_calibration as tc
+    take_dir, _ = _room_take(tmp_path, template, give_tilt=True)
+
+    def fail(*args, **kwargs):
+        raise AssertionError("the room's lines were read although the tilt was given")
+    monkeypatch.setattr(tc, "estimate_scene_tilt", fail)
+    c = calibrate_take(load_take(take_dir)).calibration
+    assert c.tilt_source == "given" and (c.pitch_deg, c.roll_deg) == (5.0, -2.0)
+
+
+def test_a_room_without_lines_leaves_the_tilt_to_the_limbs(tmp_path, template):
+    plain = lambda n: (room_image(tilted_camera(0, 0, 4, 1), np.zeros((0, 2, 3)), seed=k) for k in range(n))
+    take_dir, _ = _room_take(tmp_path, template, video_frames=plain, tilt_mode="estimate")
+    result = calibrate_take(load_take(take_dir))
+    assert result.calibration.tilt_source == "estimated"
+    assert any(n.startswith("camera tilt not taken from the video's lines: no straight lines") for n in result.notes)
+
+
+def test_an_unreadable_video_is_a_note_not_a_failure(tmp_path, template):
+    take_dir, truth = _room_take(tmp_path, template, tilt_mode="estimate")
+    (take_dir / "video.mp4").write_bytes(b"not a video at all")
+    result = calibrate_take(load_take(take_dir))
+    assert result.calibration.tilt_source == "estimated"
+    assert any("the video cannot be read" in n and "video.mp4" in n for n in result.notes)
+    assert np.degrees(angle_between(result.calibration.R_i2c, truth["R_i2c"])) < 1.0
+
+
+def test_two_edges_close_together_do_not_fix_the_tilt(tmp_path):
+    """Two vertical edges 10 px apart say almost nothing of where they converge: a lean of a
+    fraction of a degree in one would move the pitch by many degrees, and the sigma says so."""
+    import cv2
+
+    def frames(lean_px):
+        for k in range(16):
+            img = np.full((480, 640), 120, np.uint8)
+            cv2.line(img, (100, 60), (100, 420), 40, 2)
+            cv2.line(img, (110, 60), (110 + lean_px, 420), 40, 2)
+            yield cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    for lean in (0, 2):
+        write_video(tmp_path / f"pair{lean}.mp4", frames(lean), 30.0)
+        found = estimate_scene_tilt(tmp_path / f"pair{lean}.mp4", *performer(16), INTR)
+        assert isinstance(found, str) or not found.fixes_tilt
