@@ -171,7 +171,8 @@ def _cmd_calibrate(args) -> int:
     bar = _Bar("detect")
     try:
         result = calibrate_take(take, args.apose_frame, args.tpose_frame, args.yaw, args.pitch, args.window,
-                                offset, bar, roll_deg=args.roll, tilt=args.tilt)
+                                offset, bar, roll_deg=args.roll, tilt=args.tilt,
+                                scene_lines=not args.no_room_lines)
     finally:
         bar.close()
     c = result.calibration
@@ -345,6 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tilt", choices=("auto", "estimate", "level"),
                    help="without --pitch/--roll: auto = the estimate where it stands out of its uncertainty, "
                         "level elsewhere (default); estimate = the estimate as it is; level = 0")
+    p.add_argument("--no-room-lines", action="store_true",
+                   help="do not read the camera's tilt from the room's straight lines (as take.json's "
+                        "calibration.room_lines false)")
     p.add_argument("--window", type=_frame, help="frames either side of each pose frame to average (default 5)")
     p.add_argument("--offset", type=_offset, help="IMU time minus video time in seconds, or 'auto' (default: take.json)")
     p.set_defaults(fn=_cmd_calibrate)

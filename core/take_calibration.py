@@ -167,8 +167,8 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     holds the pose does calibration stop. Frames passed as arguments are used as given.
 
     The camera's pitch and roll: as given (argument or take.json calibration.pitch_deg /
-    roll_deg; one given means the other is 0), else (with scene_lines, and calibration.tilt
-    not "level") from the room's straight lines where they fix both within
+    roll_deg; one given means the other is 0), else (with scene_lines and take.json's
+    calibration.room_lines not false, and calibration.tilt not "level") from the room's straight lines where they fix both within
     core.scene_tilt.MAX_SIGMA_DEG (_scene_tilt), else the limb-plane fit's estimate over the
     whole take (core.limb_planes) as calibration.tilt says (auto: where it stands out of
     its uncertainty; estimate; level). Then the closed-form two-frame calibration against
@@ -244,6 +244,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     if floor_tilt is not None:
         pitch_deg = floor_tilt[0]
     scene = None
+    scene_lines = scene_lines and bool(cfg.get("room_lines", True))
     if scene_lines and floor_tilt is None and pitch_deg is None and roll_deg is None and tilt_mode != "level" \
             and take.video is not None:
         scene = _scene_tilt(take, kp, intrinsics, tilt_mode, notes)

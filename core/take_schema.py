@@ -179,6 +179,7 @@ CALIBRATION = Obj({
     "pitch_deg": Number(-90, 90),        # absent: estimated from the video
     "roll_deg": Number(-90, 90),         # absent: estimated from the video
     "tilt": Choice(("auto", "estimate", "level")),   # without pitch/roll: how the estimate is used
+    "room_lines": Flag(),                # false: the tilt is not read from the room's lines (core.scene_tilt)
     "window": Number(0, 100, integer=True),
 }, example='{"apose_frame": 10, "tpose_frame": 70}')
 

@@ -209,3 +209,16 @@ def test_two_edges_close_together_do_not_fix_the_tilt(tmp_path):
         write_video(tmp_path / f"pair{lean}.mp4", frames(lean), 30.0)
         found = estimate_scene_tilt(tmp_path / f"pair{lean}.mp4", *performer(16), INTR)
         assert isinstance(found, str) or not found.fixes_tilt
+
+
+def test_room_lines_false_in_take_json_skips_them(tmp_path, template, monkeypatch):
+    import core.take_calibration as tc
+    take_dir, _ = _room_take(tmp_path, template, tilt_mode="estimate")
+    spec = json.loads((take_dir / "take.json").read_text())
+    spec["calibration"]["room_lines"] = False
+    (take_dir / "take.json").write_text(json.dumps(spec))
+
+    def fail(*args, **kwargs):
+        raise AssertionError("the room's lines were read although take.json said room_lines false")
+    monkeypatch.setattr(tc, "estimate_scene_tilt", fail)
+    assert calibrate_take(load_take(take_dir)).calibration.tilt_source == "estimated"
