@@ -169,9 +169,9 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     The camera's pitch and roll: as given (argument or take.json calibration.pitch_deg /
     roll_deg; one given means the other is 0), else (with scene_lines and take.json's
     calibration.room_lines not false, and calibration.tilt not "level") from the room's
-    straight lines where they fix both within core.scene_tilt.MAX_SIGMA_DEG (_scene_tilt), else the limb-plane fit's estimate over the
-    whole take (core.limb_planes) as calibration.tilt says (auto: where it stands out of
-    its uncertainty; estimate; level). Then the closed-form two-frame calibration against
+    straight lines where they fix both within core.scene_tilt.MAX_SIGMA_DEG (_scene_tilt),
+    else the limb-plane fit's estimate over the whole take (core.limb_planes) as
+    calibration.tilt says (auto: where it stands out of its uncertainty; estimate; level). Then the closed-form two-frame calibration against
     the canonical poses (core.calibration: tilt from gravity, heading from the arms'
     turns). Sensors whose two frames disagree with the canonical poses by over
     CANONICAL_RESIDUAL_DEG were held off them: their bones at the two frames come from
