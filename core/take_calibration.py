@@ -172,8 +172,9 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     straight lines where they fix both within core.scene_tilt.MAX_SIGMA_DEG (_scene_tilt),
     else the limb-plane fit's estimate over the whole take (core.limb_planes) as
     calibration.tilt says (auto: where it stands out of its uncertainty; estimate; level).
-    Then the closed-form two-frame calibration against the canonical poses (core.calibration: tilt from gravity, heading from the arms'
-    turns). Sensors whose two frames disagree with the canonical poses by over
+    Then the closed-form two-frame calibration against the canonical poses
+    (core.calibration: tilt from gravity, heading from the arms' turns). Sensors whose
+    two frames disagree with the canonical poses by over
     CANONICAL_RESIDUAL_DEG were held off them: their bones at the two frames come from
     the limb-plane fit, and R_I2C too; with too little motion for the fit, from the held
     frames' keypoints (core.held_pose). The notes say which.
