@@ -137,6 +137,12 @@ def distinct_lines(segments: np.ndarray, frame_of: np.ndarray, intr: Intrinsics)
     return Lines(a[reps], b[reps], n[reps], length[reps], frames)
 
 
+def vanishing_direction(lines: Lines, family: np.ndarray) -> np.ndarray:
+    """The unit direction (sign arbitrary) whose planes' normals the family's lines are nearest
+    to perpendicular to: the least singular vector of their normals."""
+    return np.linalg.svd(lines.normal[family], full_matrices=False)[2][-1]
+
+
 def _offsets_px(lines: Lines, idx: np.ndarray, direction: np.ndarray, fx: float) -> np.ndarray:
     """How far (px) each line's far end lies off the image line `direction` draws from its near end."""
     return fx * image_line_residual(np.tile(direction, (len(idx), 1)), lines.start[idx], lines.end[idx])
@@ -172,7 +178,7 @@ def fit_tilt(lines: Lines, vertical: np.ndarray, horizontal: list[np.ndarray], f
     phi0 = []
     e1, e2 = tangent_basis(camera_up(*start))
     for fam in horizontal:                      # each family's start: its SVD direction on the horizon
-        d = np.linalg.svd(lines.normal[fam], full_matrices=False)[2][-1]
+        d = vanishing_direction(lines, fam)
         phi0.append(np.arctan2(d @ e2, d @ e1))
 
     def residuals(x):
@@ -249,7 +255,7 @@ def estimate_scene_tilt(video, pixels: np.ndarray, confidence: np.ndarray, intr:
         if not len(fam):
             break
         horizontal.append(fam)
-        directions.append(np.linalg.svd(lines.normal[fam], full_matrices=False)[2][-1])
+        directions.append(vanishing_direction(lines, fam))
         rest = np.setdiff1d(rest, fam)
     # The verticals last: a floorboard running away from the camera through the image's middle
     # looks vertical too, and belongs to its horizontal family.
@@ -262,7 +268,7 @@ def estimate_scene_tilt(video, pixels: np.ndarray, confidence: np.ndarray, intr:
                 f"family and {len(horizontal)} horizontal: too few to fix the camera's tilt")
     start = (0.0, 0.0)
     if len(vertical):                  # the verticals' own vanishing direction, pointing up
-        d = np.linalg.svd(lines.normal[vertical], full_matrices=False)[2][-1]
+        d = vanishing_direction(lines, vertical)
         start = tilt_from_up(d if d @ level_up > 0 else -d)
     tilt, fit_sigma = fit_tilt(lines, vertical, horizontal, fx, start)
     sigma = tuple(float(np.hypot(s, SCENE_TILT_ERROR_DEG)) if np.isfinite(s) else float("inf") for s in fit_sigma)

@@ -281,9 +281,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
         fixed = [g <= MAX_TILT_SIGMA_DEG for g in geometric]
         estimate = (fit.pitch_deg, fit.roll_deg)
         fit_pitch = (estimate[0], sigma[0])
-        tilt = estimate if tilt_mode == "estimate" else \
-            tuple(v if ok and abs(v) > level_or_tilted(s, p) else 0.0
-                  for v, s, p, ok in zip(estimate, sigma, TILT_PRIOR_DEG, fixed))
+        tilt = tilt_used(estimate, sigma, tilt_mode, fixed)
         source = "estimated" if any(tilt) else "level"
         if tilt_mode == "auto":
             notes.append(f"camera tilt used: pitch {tilt[0]:+.1f} deg, roll {tilt[1]:+.1f} deg (an estimate "
@@ -401,18 +399,25 @@ def _scene_tilt(take: Take, kp: Keypoints, intrinsics, tilt_mode: str,
     if not found.fixes_tilt:
         notes.append(f"{found.describe()}: not sure enough to use (more than {SCENE_MAX_SIGMA_DEG:g} deg)")
         return None
-    estimate = (found.pitch_deg, found.roll_deg)
-    tilt = estimate if tilt_mode == "estimate" else \
-        tuple(v if abs(v) > level_or_tilted(s, p) else 0.0
-              for v, s, p in zip(estimate, found.sigma_deg, TILT_PRIOR_DEG))
+    tilt = tilt_used((found.pitch_deg, found.roll_deg), found.sigma_deg, tilt_mode)
     notes.append(f"{found.describe()}; used: pitch {tilt[0]:+.1f}, roll {tilt[1]:+.1f} deg")
-    return tuple(float(v) for v in tilt), found.sigma_deg
+    return tilt, found.sigma_deg
 
 
 def _held_canonically(calibration: Calibration, site: str) -> bool:
     """Whether the sensor's two frames agree with the canonical A- and T-pose (a two-frame
     calibration's residuals; the tilt does not change them)."""
     return max(calibration.residual_deg[site]) <= CANONICAL_RESIDUAL_DEG
+
+
+def tilt_used(estimate, sigma, tilt_mode: str, fixed=(True, True)) -> tuple[float, float]:
+    """The (pitch, roll) used from an estimate with its sigmas: as it is with tilt "estimate";
+    with "auto" each angle the take fixes and that a tilted camera explains better than a level
+    one (level_or_tilted, TILT_PRIOR_DEG), else 0."""
+    if tilt_mode == "estimate":
+        return tuple(float(v) for v in estimate)
+    return tuple(float(v) if ok and abs(v) > level_or_tilted(s, p) else 0.0
+                 for v, s, p, ok in zip(estimate, sigma, TILT_PRIOR_DEG, fixed))
 
 
 def level_or_tilted(sigma: float, prior: float) -> float:

@@ -111,14 +111,7 @@ def test_a_take_in_a_room_is_calibrated_with_the_rooms_tilt(tmp_path, template):
     (tilt_source "scene") where the limb-plane fit would not be sure of it; calibration.tilt
     "level" keeps the camera level."""
     pitch, roll = 5.0, -2.0
-    take_dir = tmp_path / "take"
-    truth = deviating_take(take_dir, template, pitch, roll, seed=2, noise_px=1.0, tilt_mode="auto")
-    frames = len(truth["joints_cam"])
-    ext = tilted_camera(pitch, roll, 4.0, template.rest_joints[0, 1])
-    write_room_video(take_dir / "video.mp4", ext, room_lines(), frames=frames)
-    spec = json.loads((take_dir / "take.json").read_text())
-    spec["video"] = "video.mp4"
-    (take_dir / "take.json").write_text(json.dumps(spec))
+    take_dir, truth = _room_take(tmp_path, template, tilt_mode="auto")
     result = calibrate_take(load_take(take_dir))
     c = result.calibration
     assert c.tilt_source == "scene"
@@ -127,6 +120,7 @@ def test_a_take_in_a_room_is_calibrated_with_the_rooms_tilt(tmp_path, template):
     assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < 1.0
     assert any("the room's lines" in n and "used: pitch" in n for n in result.notes)
 
+    spec = json.loads((take_dir / "take.json").read_text())
     spec["calibration"]["tilt"] = "level"
     (take_dir / "take.json").write_text(json.dumps(spec))
     level = calibrate_take(load_take(take_dir)).calibration
@@ -151,7 +145,8 @@ def test_a_real_video_before_a_plain_curtain_gives_no_tilt(fov):
 
 
 def _room_take(tmp_path, template, video_frames=None, **kwargs):
-    """A deviating_take (pitch 5, roll -2) with a video of a room, or of the frames given."""
+    """A deviating_take (pitch 5, roll -2) with a video of the room drawn from its camera, or of
+    the frames given (video_frames(n) -> n BGR frames)."""
     take_dir = tmp_path / "take"
     truth = deviating_take(take_dir, template, 5.0, -2.0, seed=2, noise_px=1.0, **kwargs)
     frames = len(truth["joints_cam"])
