@@ -42,19 +42,27 @@ TILT_PRIOR_DEG = (8.0, 3.0)
 # A sensor whose A- and T-pose frames agree with the canonical poses within this was held in them
 # (rendered canonical holds: 0.0-0.3 deg; poses held as people hold them: 2.7-27 deg).
 CANONICAL_RESIDUAL_DEG = 2.0
-# Where the keypoints sit on the IMU limbs' planes within this (rms), the limb-plane fit's limb
-# directions are good to about a degree and a limb it sees more than TRUSTED_FIT_DEVIATION_DEG off
-# the canonical pose is taken as held off it. MediaPipe's keypoints sit 3.6-6 deg off (biased by
-# several degrees on the forearms), so there only the two frames' residual decides.
+# A limb held off the canonical poses the same way in both frames (an elbow bent as much in the
+# A- as in the T-pose) leaves no residual between them; the limb-plane fit shows it. Where the
+# keypoints sit on the IMU limbs' planes within TRUSTED_FIT_RMS_DEG (rms), the fit's limb
+# directions are good to about a degree, and a limb it sees more than TRUSTED_FIT_DEVIATION_DEG
+# off the canonical pose is taken as held off it. MediaPipe's keypoints sit 3-7 deg off (biased by
+# several degrees on the forearms): on the 29 rendered takes the fit put the limbs whose two frames
+# agreed 0.2-8.0 deg off the poses, and bn_kick's left forearm, held 13 deg off both, 13.7; there
+# the bound is DETECTOR_FIT_DEVIATION_DEG.
 TRUSTED_FIT_RMS_DEG = 2.5
 TRUSTED_FIT_DEVIATION_DEG = 3.0
+DETECTOR_FIT_DEVIATION_DEG = 11.0
 # A sensor held in the canonical poses (its two frames within CANONICAL_RESIDUAL_DEG) has its limb
 # direction in the sensor frame from those frames, whatever the camera's tilt (the tilt turns the
 # canonical bones and R_I2C alike). The limb-plane fit keeps it there: moving it this far costs as
 # much as one keypoint's noise (core.limb_planes, limb_prior_deg). Free, the limb directions trade
 # against the pitch, and MediaPipe's keypoints pulled the fit's pitch 0.8-9.6 deg off on eight
 # rendered takes with canonical holds (camera_high with exact keypoints: within 0.1); held, within
-# 1.2 deg on seven of them (docs/calibration_evaluation.md).
+# 1.2 deg on seven of them (docs/calibration_evaluation.md). Only where the fit estimates the
+# tilt: with the tilt known before it (given, from the room's lines, or level) there is no pitch
+# to anchor, and a limb held the same way off both poses would only turn the heading (bn_kick's
+# left forearm, 13 deg off: R_I2C 5.6 deg off held, 2.4 free).
 HELD_LIMB_PRIOR_DEG = 0.3
 # Where no sensor was held in the canonical poses, the pitch comes from the floor under the
 # feet's contacts (core.grounding.floor_pitch) when at least FLOOR_MIN_RUNS contact runs give it
@@ -263,7 +271,8 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
-                          first, tilt, np.array(verticals).reshape(-1, 2, 2), KEYPOINT_BIAS_PX / intrinsics.fx)
+                          first, tilt, np.array(verticals).reshape(-1, 2, 2), KEYPOINT_BIAS_PX / intrinsics.fx,
+                          anchor_pitch=not given)
     bias_note = "" if not np.isfinite(fit.bias_sigma_deg).all() else \
         (f"; a keypoint bias of {KEYPOINT_BIAS_PX:g} px constant over the take would move them by "
          + ("" if given else f"{fit.bias_sigma_deg[0]:.1f} / {fit.bias_sigma_deg[1]:.1f} / ")
@@ -308,13 +317,15 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     pose_bones = canonical_bone_orientations(template.rest_joints, sites, body_to_camera(yaw_deg, *tilt))
     limb_rest = limb_rest_directions(sites, markers, template.rest_joints)
     limbs = {pose: np.einsum("ij,njk,nk->ni", fit.R_i2c, sensors[pose], fit.limb_in_sensor) for pose in pose_bones}
-    if fit.usable and fit.rms_deg < TRUSTED_FIT_RMS_DEG:
-        # Keypoints that sit on the IMU limbs' planes this well (not MediaPipe's): a limb the fit
-        # sees held off the canonical pose is off, even where its two frames agree.
+    if fit.usable:
+        # A limb the fit sees held off the canonical pose is off, even where its two frames agree
+        # (held the same way off both poses): by more than a degree or so where the keypoints sit
+        # on the IMU limbs' planes this well, by more than the detector's own bias otherwise.
+        most = TRUSTED_FIT_DEVIATION_DEG if fit.rms_deg < TRUSTED_FIT_RMS_DEG else DETECTOR_FIT_DEVIATION_DEG
         for n, site in enumerate(sites.names):
             seen = [np.degrees(np.arccos(np.clip(limbs[p][n] @ (pose_bones[p][n] @ limb_rest[n]), -1, 1)))
                     for p in pose_bones if np.isfinite(limbs[p][n]).all()]
-            if site not in off and seen and max(seen) > TRUSTED_FIT_DEVIATION_DEG:
+            if site not in off and seen and max(seen) > most:
                 off.append(site)
     if not off:
         result = canonical
@@ -458,11 +469,11 @@ def limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
 
 def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offset: float, sites, markers,
                     rest_joints: np.ndarray, first: Calibration, tilt, verticals: np.ndarray,
-                    keypoint_bias: float = 0.0) -> LimbPlaneFit:
+                    keypoint_bias: float = 0.0, anchor_pitch: bool = True) -> LimbPlaneFit:
     """core.limb_planes over the whole take, started from the two-frame calibration `first`.
     Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb); sensors
     held in the canonical poses keep their limb direction near the two frames'
-    (HELD_LIMB_PRIOR_DEG)."""
+    (HELD_LIMB_PRIOR_DEG) where anchor_pitch (the tilt was not known before the fit)."""
     imu = frames_from_recording(rec, site_to_sensor, np.arange(len(kp)) / kp.fps, offset, allow_partial=True)
     segments = limb_segments(markers, sites)
     use = [n for n, seg in enumerate(segments) if seg is not None]
@@ -472,7 +483,10 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
                             "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
-    prior = np.array([HELD_LIMB_PRIOR_DEG if _held_canonically(first, sites.names[n]) else np.inf for n in use])
+    # The held limbs anchor the pitch; with the tilt known beforehand they would only pass a limb held
+    # the same way off the poses in both frames (its residual is 0 too) on to the heading.
+    prior = np.array([HELD_LIMB_PRIOR_DEG if anchor_pitch and _held_canonically(first, sites.names[n]) else np.inf
+                      for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
                           imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
                           markers.mirror_permutation(), prior, keypoint_bias)

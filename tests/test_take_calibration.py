@@ -231,3 +231,23 @@ def test_a_take_without_the_networks_imus_keeps_the_fits_pitch_and_says_why(tmp_
     assert result.calibration.tilt_source != "floor"
     assert any("the floor cannot check it (the shipped network also reads right_lower_arm, left_lower_leg)" in n
                for n in result.notes), result.notes
+
+
+@pytest.mark.parametrize("give_tilt", [True, False], ids=["tilt-given", "tilt-estimated"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_arm_held_the_same_way_off_both_poses_is_found_by_the_fit(tmp_path, template, seed, give_tilt):
+    """An elbow bent forwards by the same 25 degrees in the A- and the T-pose turns its bone by
+    the same rotation in both frames: the sensor's two frames agree as for a canonical hold (the
+    two-frame calibration alone puts its R_S2B 25 degrees off). Under keypoints as scattered as a
+    detector's (3 px; the fit's rms above TRUSTED_FIT_RMS_DEG) the limb-plane fit still sees the
+    forearm far off the pose, so its bone comes from the fit. Where the fit also estimates the
+    tilt, that forearm anchored its pitch as a held limb does (HELD_LIMB_PRIOR_DEG): R_I2C is
+    then within 1.3 degrees, not 1.0."""
+    truth = deviating_take(tmp_path / "take", template, 6.0, 1.0, seed=seed, noise_px=3.0, give_tilt=give_tilt,
+                           bent_elbow_deg=25.0)
+    result = calibrate_take(load_take(tmp_path / "take"))
+    c = result.calibration
+    assert "left_lower_arm" in c.held_canonically
+    assert any(n.startswith("held off the canonical poses:") and "left_lower_arm" in n for n in result.notes)
+    assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < (1.0 if give_tilt else 1.5)
+    assert np.degrees(angle_between(c.R_s2b["left_lower_arm"], truth["R_s2b"]["left_lower_arm"])) < 5.0
