@@ -59,10 +59,13 @@ DETECTOR_FIT_DEVIATION_DEG = 11.0
 # much as one keypoint's noise (core.limb_planes, limb_prior_deg). Free, the limb directions trade
 # against the pitch, and MediaPipe's keypoints pulled the fit's pitch 0.8-9.6 deg off on eight
 # rendered takes with canonical holds (camera_high with exact keypoints: within 0.1); held, within
-# 1.2 deg on seven of them (docs/calibration_evaluation.md). Only where the fit estimates the
-# tilt: with the tilt known before it (given, from the room's lines, or level) there is no pitch
-# to anchor, and a limb held the same way off both poses would only turn the heading (bn_kick's
-# left forearm, 13 deg off: R_I2C 5.6 deg off held, 2.4 free).
+# 1.2 deg on seven of them (docs/calibration_evaluation.md). Not where the tilt is known before
+# the fit (given, from the room's lines, or level) and another limb's two frames disagreed: there
+# is no pitch to anchor, and a performer who held one limb off the poses may have held the others
+# off alike, which would turn the heading (bn_kick's left forearm, 13 deg off both poses: R_I2C
+# 5.6 deg off held, 2.4 free). Where every limb agrees, held they keep a short take's fit
+# steady (a 4-second render with every limb held and the camera given: R_I2C 6.6 deg off free,
+# under 2 held; tests/blender/test_render_take.py).
 HELD_LIMB_PRIOR_DEG = 0.3
 # Where no sensor was held in the canonical poses, the pitch comes from the floor under the
 # feet's contacts (core.grounding.floor_pitch) when at least FLOOR_MIN_RUNS contact runs give it
@@ -272,7 +275,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
                           first, tilt, np.array(verticals).reshape(-1, 2, 2), KEYPOINT_BIAS_PX / intrinsics.fx,
-                          anchor_pitch=not given)
+                          hold_limbs=not given or all(_held_canonically(first, s) for s in sites.names))
     bias_note = "" if not np.isfinite(fit.bias_sigma_deg).all() else \
         (f"; a keypoint bias of {KEYPOINT_BIAS_PX:g} px constant over the take would move them by "
          + ("" if given else f"{fit.bias_sigma_deg[0]:.1f} / {fit.bias_sigma_deg[1]:.1f} / ")
@@ -469,11 +472,11 @@ def limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
 
 def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offset: float, sites, markers,
                     rest_joints: np.ndarray, first: Calibration, tilt, verticals: np.ndarray,
-                    keypoint_bias: float = 0.0, anchor_pitch: bool = True) -> LimbPlaneFit:
+                    keypoint_bias: float = 0.0, hold_limbs: bool = True) -> LimbPlaneFit:
     """core.limb_planes over the whole take, started from the two-frame calibration `first`.
     Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb); sensors
     held in the canonical poses keep their limb direction near the two frames'
-    (HELD_LIMB_PRIOR_DEG) where anchor_pitch (the tilt was not known before the fit)."""
+    (HELD_LIMB_PRIOR_DEG) where hold_limbs."""
     imu = frames_from_recording(rec, site_to_sensor, np.arange(len(kp)) / kp.fps, offset, allow_partial=True)
     segments = limb_segments(markers, sites)
     use = [n for n, seg in enumerate(segments) if seg is not None]
@@ -483,9 +486,7 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
                             "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
-    # The held limbs anchor the pitch; with the tilt known beforehand they would only pass a limb held
-    # the same way off the poses in both frames (its residual is 0 too) on to the heading.
-    prior = np.array([HELD_LIMB_PRIOR_DEG if anchor_pitch and _held_canonically(first, sites.names[n]) else np.inf
+    prior = np.array([HELD_LIMB_PRIOR_DEG if hold_limbs and _held_canonically(first, sites.names[n]) else np.inf
                       for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
                           imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
