@@ -62,8 +62,9 @@ DETECTOR_FIT_DEVIATION_DEG = 11.0
 # 1.2 deg on seven of them (docs/calibration_evaluation.md). Not where the tilt is known before
 # the fit (given, from the room's lines, or level) and another limb's two frames disagreed: there
 # is no pitch to anchor, and a performer who held one limb off the poses may have held the others
-# off alike, which would turn the heading (bn_kick's left forearm, 13 deg off both poses: R_I2C
-# 5.6 deg off held, 2.4 free). Where every limb agrees, held they keep a short take's fit
+# off alike, which would turn the heading (bn_kick's left forearm, 13 deg off both poses: with
+# its true tilt given, the fit's R_I2C 6.0 deg off held, 2.3 free). Where every limb agrees, held
+# they keep a short take's fit
 # steady (a 4-second render with every limb held and the camera given: R_I2C 6.6 deg off free,
 # under 2 held; tests/blender/test_render_take.py).
 HELD_LIMB_PRIOR_DEG = 0.3
@@ -272,10 +273,11 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
         source, sigma = "scene", scene[1]
     fit_pitch = None                   # (estimate, sigma) of the limb-plane fit's pitch, where it made one
     first = two_frame(*(tilt or (0.0, 0.0)), source)
+    held_first = tuple(s for s in sites.names if _held_canonically(first, s))
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
                           first, tilt, np.array(verticals).reshape(-1, 2, 2), KEYPOINT_BIAS_PX / intrinsics.fx,
-                          hold_limbs=not given or all(_held_canonically(first, s) for s in sites.names))
+                          hold_limbs=not given or len(held_first) == len(sites.names))
     bias_note = "" if not np.isfinite(fit.bias_sigma_deg).all() else \
         (f"; a keypoint bias of {KEYPOINT_BIAS_PX:g} px constant over the take would move them by "
          + ("" if given else f"{fit.bias_sigma_deg[0]:.1f} / {fit.bias_sigma_deg[1]:.1f} / ")
@@ -350,7 +352,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
                      "limb-plane fit, so the bones are lifted from the held frames' keypoints (less accurate)")
     result.apose_frame, result.tpose_frame = int(apose_frame), int(tpose_frame)
     result.offset_s = float(offset)
-    result.held_canonically = tuple(s for s in sites.names if _held_canonically(first, s))
+    result.held_canonically = held_first
     if floor and not given and not result.held_canonically:
         checked = floor_checked(take, result, fit_pitch, (kp, source), template, window, tilt_mode, notes)
         if checked is not None:

@@ -128,7 +128,8 @@ def tilted_camera(pitch_deg, roll_deg, distance, target_height):
 
 def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30.0, imu_rate=60.0,
                    seconds=8.0, noise_px=0.0, give_tilt=False, distance=4.0, tilt_mode="estimate",
-                   marker_set="blazepose33", motion_scale=1.0, stepping=False, bent_elbow_deg=None):
+                   marker_set="blazepose33", motion_scale=1.0, stepping=False, bent_elbow_deg=None,
+                   held_off=True):
     """A take folder (projected keypoints, generic-CSV IMU log, offset 0) whose calibration
     poses are held imperfectly (held_pose_deviations) under a pitched and rolled camera,
     followed by `seconds` of smooth random limb motion with the performer moving about.
@@ -137,7 +138,8 @@ def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30
     in place, each foot planted on the floor half of each second, while the performer moves
     1.5 m towards and away from the camera (a floor to stand on). bent_elbow_deg: the left
     elbow bent forwards by this much in both poses and nothing else held off them on that arm
-    (its two frames then agree, as for a canonical hold). Returns the truth
+    (its two frames then agree, as for a canonical hold). held_off False: the canonical poses held
+    exactly. Returns the truth
     (R_i2c, R_s2b, pitch, roll, camera-frame joints per video frame, the first dance frame)."""
     import json
     from pathlib import Path
@@ -155,6 +157,8 @@ def deviating_take(folder, template, pitch_deg=0.0, roll_deg=0.0, seed=0, fps=30
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     held = held_pose_deviations(rng)
+    if not held_off:
+        held = {pose: {} for pose in held}
     if bent_elbow_deg is not None:
         for dev in held.values():
             dev[JOINT_INDEX["left_shoulder"]] = np.eye(3)

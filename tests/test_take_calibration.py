@@ -242,7 +242,7 @@ def test_an_arm_held_the_same_way_off_both_poses_is_found_by_the_fit(tmp_path, t
     detector's (3 px; the fit's rms above TRUSTED_FIT_RMS_DEG) the limb-plane fit still sees the
     forearm far off the pose, so its bone comes from the fit. Where the fit also estimates the
     tilt, that forearm anchored its pitch as a held limb does (HELD_LIMB_PRIOR_DEG): R_I2C is
-    then within 1.3 degrees, not 1.0."""
+    then 1.3 degrees off on one seed, so that case allows 1.5."""
     truth = deviating_take(tmp_path / "take", template, 6.0, 1.0, seed=seed, noise_px=3.0, give_tilt=give_tilt,
                            bent_elbow_deg=25.0)
     result = calibrate_take(load_take(tmp_path / "take"))
@@ -251,3 +251,25 @@ def test_an_arm_held_the_same_way_off_both_poses_is_found_by_the_fit(tmp_path, t
     assert any(n.startswith("held off the canonical poses:") and "left_lower_arm" in n for n in result.notes)
     assert np.degrees(angle_between(c.R_i2c, truth["R_i2c"])) < (1.0 if give_tilt else 1.5)
     assert np.degrees(angle_between(c.R_s2b["left_lower_arm"], truth["R_s2b"]["left_lower_arm"])) < 5.0
+
+
+@pytest.mark.parametrize("give_tilt,bent,held", [(False, 25.0, True), (True, 25.0, False), (True, None, True)],
+                         ids=["tilt-estimated", "tilt-given-another-limb-off", "tilt-given-every-limb-held"])
+def test_the_held_limbs_anchor_the_fit_unless_the_tilt_is_known_and_another_limb_was_off(
+        tmp_path, template, monkeypatch, give_tilt, bent, held):
+    """The limbs whose two frames agree with the poses keep their direction in the limb-plane fit
+    (a finite limb prior) where the fit estimates the tilt, and where every limb agrees; with the
+    tilt known and another limb's frames disagreeing they are free (all priors infinite)."""
+    import core.take_calibration as tc
+    priors = []
+    fit = tc.fit_limb_planes
+
+    def spy(*args, **kwargs):
+        priors.append(np.asarray(args[11]))
+        return fit(*args, **kwargs)
+    monkeypatch.setattr(tc, "fit_limb_planes", spy)
+    deviating_take(tmp_path / "take", template, 6.0, 1.0, seed=0, noise_px=1.0, give_tilt=give_tilt,
+                   bent_elbow_deg=bent, held_off=bent is not None)
+    c = calibrate_take(load_take(tmp_path / "take")).calibration
+    assert (len(c.held_canonically) == 4) == (bent is None)
+    assert np.isfinite(priors[0]).any() == held, priors[0]
