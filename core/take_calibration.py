@@ -64,9 +64,8 @@ DETECTOR_FIT_DEVIATION_DEG = 11.0
 # is no pitch to anchor, and a performer who held one limb off the poses may have held the others
 # off alike, which would turn the heading (bn_kick's left forearm, 13 deg off both poses: with
 # its true tilt given, the fit's R_I2C 6.0 deg off held, 2.3 free). Where every limb agrees, held
-# they keep a short take's fit
-# steady (a 4-second render with every limb held and the camera given: R_I2C 6.6 deg off free,
-# under 2 held; tests/blender/test_render_take.py).
+# they keep a short take's fit steady (a 4-second render with every limb held and the camera
+# given: R_I2C 6.6 deg off free, under 2 held; tests/blender/test_render_take.py).
 HELD_LIMB_PRIOR_DEG = 0.3
 # Where no sensor was held in the canonical poses, the pitch comes from the floor under the
 # feet's contacts (core.grounding.floor_pitch) when at least FLOOR_MIN_RUNS contact runs give it
@@ -274,10 +273,12 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
     fit_pitch = None                   # (estimate, sigma) of the limb-plane fit's pitch, where it made one
     first = two_frame(*(tilt or (0.0, 0.0)), source)
     held_first = tuple(s for s in sites.names if _held_canonically(first, s))
+    # the limbs the fit keeps near their two frames' direction (HELD_LIMB_PRIOR_DEG says when)
+    held_in_fit = held_first if not given or len(held_first) == len(sites.names) else ()
     verticals = [v for v in (_standing_vertical(markers, *held_kp[p]) for p in held_kp) if v is not None]
     fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers, template.rest_joints,
                           first, tilt, np.array(verticals).reshape(-1, 2, 2), KEYPOINT_BIAS_PX / intrinsics.fx,
-                          hold_limbs=not given or len(held_first) == len(sites.names))
+                          held=held_in_fit)
     bias_note = "" if not np.isfinite(fit.bias_sigma_deg).all() else \
         (f"; a keypoint bias of {KEYPOINT_BIAS_PX:g} px constant over the take would move them by "
          + ("" if given else f"{fit.bias_sigma_deg[0]:.1f} / {fit.bias_sigma_deg[1]:.1f} / ")
@@ -313,7 +314,7 @@ def calibrate_take(take: Take, apose_frame: int | None = None, tpose_frame: int 
                              f"perspective); {used}: give calibration.{what}_deg in take.json if you know it")
         if tilt != estimate:
             fit = _limb_plane_fit(kp, canon, rec, site_to_sensor, float(offset), sites, markers,
-                                  template.rest_joints, first, tilt, np.zeros((0, 2, 2)))
+                                  template.rest_joints, first, tilt, np.zeros((0, 2, 2)), held=held_in_fit)
     # Which pose was held: where a sensor's two frames agree with the canonical A- and T-pose,
     # the canonical bones are exact (and beat any estimate from the keypoints); a limb held
     # off them shows as a residual between its two frames.
@@ -474,11 +475,10 @@ def limb_rest_directions(sites, markers, rest_joints: np.ndarray) -> np.ndarray:
 
 def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offset: float, sites, markers,
                     rest_joints: np.ndarray, first: Calibration, tilt, verticals: np.ndarray,
-                    keypoint_bias: float = 0.0, hold_limbs: bool = True) -> LimbPlaneFit:
+                    keypoint_bias: float = 0.0, held: tuple[str, ...] = ()) -> LimbPlaneFit:
     """core.limb_planes over the whole take, started from the two-frame calibration `first`.
-    Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb); sensors
-    held in the canonical poses keep their limb direction near the two frames'
-    (HELD_LIMB_PRIOR_DEG) where hold_limbs."""
+    Sensors on limbs the keypoints do not show keep their two-frame R_S2B (NaN limb); the
+    sensors in `held` keep their limb direction near the two frames' (HELD_LIMB_PRIOR_DEG)."""
     imu = frames_from_recording(rec, site_to_sensor, np.arange(len(kp)) / kp.fps, offset, allow_partial=True)
     segments = limb_segments(markers, sites)
     use = [n for n, seg in enumerate(segments) if seg is not None]
@@ -488,8 +488,7 @@ def _limb_plane_fit(kp: Keypoints, canon: np.ndarray, rec, site_to_sensor, offse
                             "no sensor on a limb the keypoints show: no limb-plane fit")
     rest = limb_rest_directions(sites, markers, rest_joints)
     start = np.stack([first.R_s2b[sites.names[n]].T @ rest[n] for n in use])
-    prior = np.array([HELD_LIMB_PRIOR_DEG if hold_limbs and _held_canonically(first, sites.names[n]) else np.inf
-                      for n in use])
+    prior = np.array([HELD_LIMB_PRIOR_DEG if sites.names[n] in held else np.inf for n in use])
     fit = fit_limb_planes(canon, kp.confidence, [segments[n] for n in use], quat_to_matrix(imu.quats[:, use]),
                           imu.observed[:, use], rec.up, first.R_i2c, start, tilt, verticals,
                           markers.mirror_permutation(), prior, keypoint_bias)
